@@ -1,0 +1,39 @@
+"""Low-level pure-JAX kernels: alignment (DTW, GAK), FITC sparse GPs, Gaussian-sphere bounds.
+
+This package is a leaf: it imports only ``jax`` and ``numpy``. It is installed as
+``iamp_jax.kernels`` (the source folder is ``kernels/``).
+"""
+
+from ._dtw import dtw as dtw
+from ._dtw import dtw_matrix as dtw_matrix
+from ._gak import gak as gak
+from ._gak import gak_matrix as gak_matrix
+from ._gak import log_gak_matrix as log_gak_matrix
+from ._fitc import fitc_log_marginal_likelihood as fitc_log_marginal_likelihood
+from ._fitc import fitc_predict as fitc_predict
+from ._collision import CovFactors as CovFactors
+from ._collision import collision_bound_matrix as collision_bound_matrix
+from ._collision import cov_factors as cov_factors
+from ._collision import isotropic_shortcut_bound as isotropic_shortcut_bound
+from ._collision import max_collision_bound as max_collision_bound
+from ._collision import mixture_collision_bound as mixture_collision_bound
+from ._collision import sphere_collision_bound as sphere_collision_bound
+from ._collision import sphere_x_max as sphere_x_max
+
+__all__ = [
+    "dtw",
+    "dtw_matrix",
+    "gak",
+    "gak_matrix",
+    "log_gak_matrix",
+    "fitc_predict",
+    "fitc_log_marginal_likelihood",
+    "sphere_x_max",
+    "sphere_collision_bound",
+    "mixture_collision_bound",
+    "collision_bound_matrix",
+    "max_collision_bound",
+    "isotropic_shortcut_bound",
+    "cov_factors",
+    "CovFactors",
+]

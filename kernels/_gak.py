@@ -1,0 +1,109 @@
+"""Normalised global alignment kernel (Cuturi 2007/2011), equal to tslearn's ``gak``.
+
+The local kernel is ``k(x, y) = e^{-||x-y||^2 / (2 sigma^2)} / (2 - e^{-||x-y||^2 / (2 sigma^2)})``
+(Cuturi's "triangular-free" variant used by tslearn), the unnormalised kernel sums the
+product of local kernels over every alignment path, and the normalised kernel is
+
+    gak(x, y) = K(x, y) / sqrt(K(x, x) K(y, y)).
+
+Everything is computed in the log domain (``align(..., soft=True)``), so long windows never
+underflow or overflow. The kernel is positive definite for this local kernel (Cuturi,
+"Fast global alignment kernels", ICML 2011), which the IVM relies on (DESIGN.md 5.3).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ._alignment import align, check_series, is_concrete, pair_costs
+
+__all__ = ["gak", "gak_matrix", "log_gak_matrix"]
+
+
+def _local_cost(sqdist, sigma):
+    """``-log k`` of the local kernel for squared distances (stable for large distances)."""
+    a = sqdist / (2.0 * sigma * sigma)
+    return a + jnp.log1p(-0.5 * jnp.exp(-a)) + jnp.log(2.0)
+
+
+def _check_sigma(sigma):
+    sigma = jnp.asarray(sigma)
+    if sigma.ndim != 0:
+        raise ValueError(f"sigma must be a scalar, got shape {sigma.shape}.")
+    if is_concrete(sigma) and not float(sigma) > 0:
+        raise ValueError(f"sigma must be > 0, got {float(sigma)}.")
+    return sigma
+
+
+def _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired):
+    costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths, paired=paired)
+    sigma = sigma.astype(costs.xx.dtype)
+    return -align(costs, local=lambda d2: _local_cost(d2, sigma), soft=True, x_len=xl, y_len=yl)
+
+
+def log_gak_matrix(X, Y, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths=None):
+    """Log of the (normalised) global alignment kernel for all pairs.
+
+    Args:
+      X: (A, n, d) series.
+      Y: (B, m, d) series.
+      sigma: () bandwidth of the Gaussian local kernel (same units as the series).
+      normalize: divide by ``sqrt(K(x, x) K(y, y))`` (the default, as tslearn).
+      x_lengths: optional (A,) int true lengths of ragged series padded to n.
+      y_lengths: optional (B,) int.
+
+    Returns:
+      (A, B) log kernel values (<= 0 when normalised).
+    """
+    X = check_series(X, "X", batched=True)
+    Y = check_series(Y, "Y", batched=True)
+    sigma = _check_sigma(sigma)
+    A, B = X.shape[0], Y.shape[0]
+    cross = _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired=False).reshape(A, B)
+    if not normalize:
+        return cross
+    kxx = _log_unnormalised(X, X, sigma, x_lengths, x_lengths, paired=True)
+    kyy = _log_unnormalised(Y, Y, sigma, y_lengths, y_lengths, paired=True)
+    return cross - 0.5 * (kxx[:, None] + kyy[None, :])
+
+
+def gak_matrix(X, Y, sigma=1.0, *, x_lengths=None, y_lengths=None):
+    """Normalised GAK Gram matrix, equal to ``tslearn.metrics.cdist_gak(X, Y, sigma=sigma)``.
+
+    Args:
+      X: (A, n, d) series.
+      Y: (B, m, d) series.
+      sigma: () bandwidth.
+      x_lengths: optional (A,) int true lengths of ragged series padded to n.
+      y_lengths: optional (B,) int.
+
+    Returns:
+      (A, B) kernel values in [0, 1]; ``gak_matrix(X, X)`` is positive semi-definite.
+
+    Example:
+      >>> import numpy as np
+      >>> from iamp_jax import kernels
+      >>> X = np.random.default_rng(0).normal(size=(4, 15, 30))
+      >>> G = kernels.gak_matrix(X, X, sigma=8.0)
+      >>> bool(np.allclose(np.diag(G), 1.0, atol=1e-5))
+      True
+    """
+    return jnp.exp(
+        log_gak_matrix(X, Y, sigma, normalize=True, x_lengths=x_lengths, y_lengths=y_lengths)
+    )
+
+
+def gak(x, y, sigma=1.0):
+    """Normalised global alignment kernel between two series, == ``tslearn.metrics.gak``.
+
+    Args:
+      x: (n, d) series.
+      y: (m, d) series.
+      sigma: () bandwidth.
+
+    Returns:
+      () kernel value in [0, 1].
+    """
+    x = check_series(x, "x", batched=False)
+    y = check_series(y, "y", batched=False)
+    return gak_matrix(x[None], y[None], sigma)[0, 0]

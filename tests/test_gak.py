@@ -1,0 +1,101 @@
+"""Global alignment kernel against tslearn (DESIGN.md 7); PSD and log-domain stability."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+import tslearn.metrics as tm
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from iamp_jax import kernels
+
+
+def test_published_vectors():
+    # tslearn's documented examples: 0.839..., 0.273...
+    np.testing.assert_allclose(
+        float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0]], 2.0)),
+        tm.gak([1, 2, 3], [1.0, 2.0, 2.0, 3.0], sigma=2.0),
+        rtol=1e-6,
+    )
+    assert abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0]], 2.0)) - 0.839) < 1e-3
+    assert abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0], [4.0]])) - 0.273) < 1e-3
+
+
+@pytest.mark.parametrize("sigma", [0.5, 2.0, 8.0])
+def test_matrix_matches_tslearn(x64, rng, sigma):
+    X = rng.normal(size=(6, 10, 3))
+    Y = rng.normal(size=(4, 13, 3))
+    np.testing.assert_allclose(
+        np.asarray(kernels.gak_matrix(X, Y, sigma)), tm.cdist_gak(X, Y, sigma=sigma), rtol=1e-9
+    )
+
+
+def test_pair_matches_tslearn_float32(rng):
+    x, y = rng.normal(size=(15, 30)), rng.normal(size=(12, 30))
+    np.testing.assert_allclose(
+        float(kernels.gak(x.astype(np.float32), y.astype(np.float32), 8.0)),
+        tm.gak(x, y, sigma=8.0),
+        rtol=1e-4,
+    )
+
+
+def test_ragged_lengths_match_tslearn(x64, rng):
+    X = rng.normal(size=(3, 9, 2))
+    lx = np.array([4, 9, 6])
+    Xn = X.copy()
+    for a, length in enumerate(lx):
+        Xn[a, length:] = np.nan
+    ours = kernels.gak_matrix(X, X, 1.5, x_lengths=lx, y_lengths=lx)
+    np.testing.assert_allclose(np.asarray(ours), tm.cdist_gak(Xn, sigma=1.5), rtol=1e-9)
+
+
+def test_long_windows_do_not_underflow(rng):
+    # float32 and T = 600: the linear-domain recursion would underflow/overflow.
+    X = rng.normal(size=(3, 600, 3)).astype(np.float32)
+    log_g = np.asarray(kernels.log_gak_matrix(X, X, 1.0))
+    assert np.all(np.isfinite(log_g))
+    np.testing.assert_allclose(np.diag(log_g), 0.0, atol=1e-3)
+    assert np.all(log_g <= 1e-3)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n_series=st.integers(2, 12),
+    length=st.integers(1, 12),
+    sigma=st.floats(0.3, 5.0),
+)
+def test_gram_is_psd(seed, n_series, length, sigma):
+    X = np.random.default_rng(seed).normal(size=(n_series, length, 2))
+    with jax.enable_x64(True):
+        G = np.asarray(kernels.gak_matrix(X, X, sigma))
+    np.testing.assert_allclose(G, G.T, atol=1e-12)
+    assert np.linalg.eigvalsh(G).min() >= -1e-9
+    assert np.all((G >= 0) & (G <= 1 + 1e-12))
+
+
+def test_gradient_finite_and_matches_fd(x64, rng):
+    x, y = rng.normal(size=(5, 2)), rng.normal(size=(6, 2))
+    g = np.asarray(jax.grad(kernels.gak)(x, y, 1.3))
+    eps = 1e-6
+    e = np.zeros_like(x)
+    e[2, 1] = eps
+    fd = (float(kernels.gak(x + e, y, 1.3)) - float(kernels.gak(x - e, y, 1.3))) / (2 * eps)
+    np.testing.assert_allclose(g[2, 1], fd, rtol=1e-5)
+    gs = jax.grad(lambda s: kernels.gak(x, y, s))(1.3)
+    assert np.isfinite(gs)
+
+
+def test_jit_and_vmap(rng):
+    X = rng.normal(size=(3, 8, 2)).astype(np.float32)
+    ref = kernels.gak_matrix(X, X, 2.0)
+    np.testing.assert_allclose(jax.jit(kernels.gak_matrix)(X, X, 2.0), ref, rtol=1e-6)
+    vm = jax.vmap(jax.vmap(kernels.gak, (None, 0, None)), (0, None, None))(X, X, 2.0)
+    np.testing.assert_allclose(vm, ref, rtol=1e-5)
+
+
+def test_bad_sigma():
+    with pytest.raises(ValueError, match="sigma must be > 0"):
+        kernels.gak(np.zeros((3, 1)), np.zeros((3, 1)), 0.0)
