@@ -4,13 +4,6 @@ This package is a leaf: it imports only ``jax`` and ``numpy``. It is installed a
 ``iamp_jax.kernels`` (the source folder is ``kernels/``).
 """
 
-from ._dtw import dtw as dtw
-from ._dtw import dtw_matrix as dtw_matrix
-from ._gak import gak as gak
-from ._gak import gak_matrix as gak_matrix
-from ._gak import log_gak_matrix as log_gak_matrix
-from ._fitc import fitc_log_marginal_likelihood as fitc_log_marginal_likelihood
-from ._fitc import fitc_predict as fitc_predict
 from ._collision import CovFactors as CovFactors
 from ._collision import collision_bound_matrix as collision_bound_matrix
 from ._collision import cov_factors as cov_factors
@@ -19,6 +12,14 @@ from ._collision import max_collision_bound as max_collision_bound
 from ._collision import mixture_collision_bound as mixture_collision_bound
 from ._collision import sphere_collision_bound as sphere_collision_bound
 from ._collision import sphere_x_max as sphere_x_max
+from ._dtw import dtw as dtw
+from ._dtw import dtw_matrix as dtw_matrix
+from ._fitc import fitc_log_marginal_likelihood as fitc_log_marginal_likelihood
+from ._fitc import fitc_predict as fitc_predict
+from ._gak import gak as gak
+from ._gak import gak_matrix as gak_matrix
+from ._gak import gak_sigma as gak_sigma
+from ._gak import log_gak_matrix as log_gak_matrix
 
 __all__ = [
     "dtw",
@@ -26,6 +27,7 @@ __all__ = [
     "gak",
     "gak_matrix",
     "log_gak_matrix",
+    "gak_sigma",
     "fitc_predict",
     "fitc_log_marginal_likelihood",
     "sphere_x_max",

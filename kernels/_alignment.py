@@ -21,14 +21,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numpy as np
-
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 __all__ = ["FrameCosts", "frame_costs", "pair_costs", "band_mask", "align"]
-
 
 
 class FrameCosts(NamedTuple):
@@ -268,8 +266,7 @@ def check_series(x, name: str, batched: bool):
     shape = "(A, n, d)" if batched else "(n, d)"
     if x.ndim != want:
         raise ValueError(
-            f"{name} must have shape {shape}, got {x.shape}. "
-            "Reshape univariate series to (n, 1)."
+            f"{name} must have shape {shape}, got {x.shape}. Reshape univariate series to (n, 1)."
         )
     if x.shape[-2] < 1:
         raise ValueError(f"{name} has no frames (shape {x.shape}).")

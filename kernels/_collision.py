@@ -86,8 +86,7 @@ def _entries(cov):
         z = jnp.zeros_like(cov[..., 0])
         return (cov[..., 0], z, z, cov[..., 1], z, cov[..., 2])
     raise ValueError(
-        f"cov must have shape (..., 3, 3) (full) or (..., 3) (diagonal variances), got "
-        f"{cov.shape}."
+        f"cov must have shape (..., 3, 3) (full) or (..., 3) (diagonal variances), got {cov.shape}."
     )
 
 
@@ -105,9 +104,7 @@ def cov_factors(cov) -> CovFactors:
     a02 = s01 * s12 - s02 * s11
     a12 = s01 * s02 - s00 * s12
     det = s00 * a00 + s01 * a01 + s02 * a02
-    fro = jnp.sqrt(
-        s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12)
-    )
+    fro = jnp.sqrt(s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
     return CovFactors(s, (a00, a01, a02, a11, a12, a22), s00 + s11 + s22, a00 + a11 + a22, det, fro)
 
 
@@ -115,8 +112,11 @@ def _sym_matvec(e, x):
     """Symmetric 3x3 (6 entries) times a 3-tuple."""
     e00, e01, e02, e11, e12, e22 = e
     x0, x1, x2 = x
-    return (e00 * x0 + e01 * x1 + e02 * x2, e01 * x0 + e11 * x1 + e12 * x2,
-            e02 * x0 + e12 * x1 + e22 * x2)
+    return (
+        e00 * x0 + e01 * x1 + e02 * x2,
+        e01 * x0 + e11 * x1 + e12 * x2,
+        e02 * x0 + e12 * x1 + e22 * x2,
+    )
 
 
 def _dot3(a, b):
@@ -156,8 +156,11 @@ def _x_max_and_maha(mu, f: CovFactors, center, radius, iters: int):
     inside = _dot3(m, m) <= radius * radius
     # Double-where: feed the outside solver a harmless offset where mu is inside the ball,
     # so neither value nor gradient sees 0/0.
-    m_out = (jnp.where(inside, 2.0 * radius, m[0]), jnp.where(inside, 0.0, m[1]),
-             jnp.where(inside, 0.0, m[2]))
+    m_out = (
+        jnp.where(inside, 2.0 * radius, m[0]),
+        jnp.where(inside, 0.0, m[1]),
+        jnp.where(inside, 0.0, m[2]),
+    )
     v, lam = _tikhonov(m_out, f, radius, iters)
     maha = jnp.where(inside, 0.0, lam * _dot3(v, tuple(a - b for a, b in zip(m_out, v))))
     x = jnp.where(inside[..., None], mu, center + jnp.stack(v, axis=-1))
@@ -282,9 +285,7 @@ def collision_bound_matrix(
     return jnp.minimum(jnp.einsum("a,rah->rh", w, per), 1.0)
 
 
-def max_collision_bound(
-    robot_spheres, weights, means, covs, radii, *, iters: int = NEWTON_ITERS
-):
+def max_collision_bound(robot_spheres, weights, means, covs, radii, *, iters: int = NEWTON_ITERS):
     """Worst pair per waypoint: ``max_{j,k,l} sum_c p(c) P_c`` (eq. 7 reformulated).
 
     Args:

@@ -14,10 +14,39 @@ underflow or overflow. The kernel is positive definite for this local kernel (Cu
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from ._alignment import align, check_series, is_concrete, pair_costs
 
-__all__ = ["gak", "gak_matrix", "log_gak_matrix"]
+__all__ = ["gak", "gak_matrix", "log_gak_matrix", "gak_sigma"]
+
+
+def gak_sigma(X, n_samples: int = 100, seed: int = 0) -> float:
+    """Bandwidth heuristic of Cuturi (2011), as ``tslearn.metrics.sigma_gak``.
+
+    The median Euclidean distance between ``n_samples`` randomly drawn frames, times
+    ``sqrt(n)``. Host-side (numpy); call it once before training.
+
+    Args:
+      X: (A, n, d) series.
+      n_samples: frames drawn (with replacement when fewer exist).
+      seed: random seed for the draw.
+
+    Returns:
+      sigma (float, > 0).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 3:
+        raise ValueError(f"X must have shape (A, n, d), got {X.shape}.")
+    frames = X.reshape(-1, X.shape[-1])
+    frames = frames[np.all(np.isfinite(frames), axis=1)]
+    if len(frames) < 2:
+        raise ValueError("gak_sigma needs at least two finite frames.")
+    rng = np.random.default_rng(seed)
+    pick = frames[rng.choice(len(frames), n_samples, replace=len(frames) < n_samples)]
+    dist = np.sqrt(np.sum((pick[:, None] - pick[None, :]) ** 2, axis=-1))
+    med = float(np.median(dist[np.triu_indices(len(pick), 1)]))
+    return max(med, np.finfo(np.float32).tiny) * float(np.sqrt(X.shape[1]))
 
 
 def _local_cost(sqdist, sigma):

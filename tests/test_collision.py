@@ -94,7 +94,11 @@ def test_bound_above_monte_carlo_property(seed, log_sig, dist, r):
     mu = u / np.linalg.norm(u) * dist
     o = np.zeros(3)
     p, se = mc_probability(rng, mu, S, o, r, n=10_000)
-    b = float(bound_batch(mu[None].astype(np.float32), S[None].astype(np.float32), o[None], np.float32([r]))[0])
+    b = float(
+        bound_batch(
+            mu[None].astype(np.float32), S[None].astype(np.float32), o[None], np.float32([r])
+        )[0]
+    )
     assert b >= p - 4 * se - 1e-6
 
 
@@ -121,10 +125,11 @@ def test_isotropic_shortcut_is_not_a_bound(x64):
 
 
 def test_monotone_in_radius(rng):
+    sweep = jax.jit(jax.vmap(kernels.sphere_collision_bound, (None, None, None, 0)))
+    radii = np.linspace(0.02, 0.4, 30)
     for _ in range(20):
         mu, S, o, _ = near_case(rng)
-        radii = np.linspace(0.02, 0.4, 30)
-        b = np.asarray(jax.vmap(lambda r: kernels.sphere_collision_bound(mu, S, o, r))(radii))
+        b = np.asarray(sweep(mu, S, o, radii))
         assert np.all(np.diff(b) >= -1e-6 * np.maximum(b[1:], 1e-30))
 
 
@@ -226,4 +231,6 @@ def test_bad_shapes():
     with pytest.raises(ValueError, match="3-vector"):
         kernels.sphere_collision_bound([0.3, 0], np.eye(3), [0, 0, 0], 0.1)
     with pytest.raises(ValueError, match=r"robot_spheres must have shape \(T, R, 4\)"):
-        kernels.max_collision_bound(np.zeros((2, 4)), [1.0], np.zeros((1, 2, 1, 3)), np.zeros((1, 2, 1, 3)), [0.1])
+        kernels.max_collision_bound(
+            np.zeros((2, 4)), [1.0], np.zeros((1, 2, 1, 3)), np.zeros((1, 2, 1, 3)), [0.1]
+        )

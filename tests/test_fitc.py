@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import shared_data_dir
+
 from iamp_jax import kernels
 
 
@@ -69,9 +69,7 @@ def test_multi_output_equals_per_column(x64, problem):
     p = problem
     args = (p["Kuu"], p["Kuf"], p["kff"])
     both = kernels.fitc_log_marginal_likelihood(*args, p["y"], p["nv"])
-    cols = sum(
-        kernels.fitc_log_marginal_likelihood(*args, p["y"][:, c], p["nv"]) for c in range(2)
-    )
+    cols = sum(kernels.fitc_log_marginal_likelihood(*args, p["y"][:, c], p["nv"]) for c in range(2))
     np.testing.assert_allclose(float(both), float(cols), rtol=1e-12)
     mean, var = kernels.fitc_predict(*args, p["y"], p["nv"], p["Kus"], p["kss"])
     mean0, var0 = kernels.fitc_predict(*args, p["y"][:, 0], p["nv"], p["Kus"], p["kss"])
@@ -89,9 +87,13 @@ def test_snelson_gpflow_reference(x64):
     Xs = np.loadtxt(data / "snelson" / "snelson_test_inputs.dat")
     assert len(X) == 200 and len(Xs) == 301
     Z = np.linspace(X.min(), X.max(), 15)
-    lml = kernels.fitc_log_marginal_likelihood(se(Z, Z), se(Z, X), np.ones(200), Y, 0.1, jitter=1e-6)
+    lml = kernels.fitc_log_marginal_likelihood(
+        se(Z, Z), se(Z, X), np.ones(200), Y, 0.1, jitter=1e-6
+    )
     np.testing.assert_allclose(float(lml), -88.52148756, atol=1e-7)
-    mean, var = kernels.fitc_predict(se(Z, Z), se(Z, X), np.ones(200), Y, 0.1, se(Z, Xs), np.ones(301))
+    mean, var = kernels.fitc_predict(
+        se(Z, Z), se(Z, X), np.ones(200), Y, 0.1, se(Z, Xs), np.ones(301)
+    )
     assert np.all(np.isfinite(mean)) and np.all(var > 0)
 
 
@@ -139,12 +141,17 @@ def test_gradients_wrt_every_input_match_fd(x64, problem):
 
 
 def test_float32_and_jit(problem):
-    p = {k: (np.asarray(v, np.float32) if isinstance(v, np.ndarray) else v) for k, v in problem.items()}
+    p = {
+        k: (np.asarray(v, np.float32) if isinstance(v, np.ndarray) else v)
+        for k, v in problem.items()
+    }
     f = jax.jit(kernels.fitc_predict)
     mean, var = f(p["Kuu"], p["Kuf"], p["kff"], p["y"], p["nv"], p["Kus"], p["kss"])
     assert mean.dtype == jnp.float32
     with jax.enable_x64(True):
-        mref, vref = kernels.fitc_predict(*(problem[k] for k in ["Kuu", "Kuf", "kff", "y", "nv", "Kus", "kss"]))
+        mref, vref = kernels.fitc_predict(
+            *(problem[k] for k in ["Kuu", "Kuf", "kff", "y", "nv", "Kus", "kss"])
+        )
     np.testing.assert_allclose(mean, mref, atol=2e-3)
     np.testing.assert_allclose(var, vref, atol=2e-3)
 

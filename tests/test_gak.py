@@ -19,8 +19,14 @@ def test_published_vectors():
         tm.gak([1, 2, 3], [1.0, 2.0, 2.0, 3.0], sigma=2.0),
         rtol=1e-6,
     )
-    assert abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0]], 2.0)) - 0.839) < 1e-3
-    assert abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0], [4.0]])) - 0.273) < 1e-3
+    assert (
+        abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0]], 2.0)) - 0.839)
+        < 1e-3
+    )
+    assert (
+        abs(float(kernels.gak([[1.0], [2.0], [3.0]], [[1.0], [2.0], [2.0], [3.0], [4.0]])) - 0.273)
+        < 1e-3
+    )
 
 
 @pytest.mark.parametrize("sigma", [0.5, 2.0, 8.0])
@@ -99,3 +105,13 @@ def test_jit_and_vmap(rng):
 def test_bad_sigma():
     with pytest.raises(ValueError, match="sigma must be > 0"):
         kernels.gak(np.zeros((3, 1)), np.zeros((3, 1)), 0.0)
+
+
+def test_sigma_heuristic_matches_tslearn_definition(rng):
+    X = rng.normal(size=(20, 15, 3))
+    ours = kernels.gak_sigma(X, n_samples=500, seed=1)
+    ref = tm.sigma_gak(X, n_samples=500, random_state=1)
+    # Different random draws of frames; the medians agree closely for 500 samples.
+    np.testing.assert_allclose(ours, ref, rtol=0.05)
+    with pytest.raises(ValueError, match=r"shape \(A, n, d\)"):
+        kernels.gak_sigma(np.zeros((3, 4)))

@@ -1,0 +1,125 @@
+"""``iamp demo``: a tour of the numerical kernels on the sizes the pipeline uses.
+
+Synthetic skeleton-like windows (10 joints x 3 = 30 dims, 15 frames = 1 s at 15 Hz) are
+compared with DTW and GAK, a FITC sparse GP is fitted on a 1-D function, and the collision
+bound is evaluated for a batch of robot-sphere / human-sphere pairs and checked against
+Monte Carlo. Each stage reports its compile time and its run time separately.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from . import kernels
+
+
+def _timed(fn, *args):
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    run = time.perf_counter() - t0
+    return out, max(first - run, 0.0), run
+
+
+def _windows(rng, n, T=15, J=10):
+    """Smooth random reaching-like joint trajectories, (n, T, 3J) metres."""
+    t = np.linspace(0, 1, T)[None, :, None]
+    start = rng.normal(0, 0.2, (n, 1, 3 * J))
+    goal = start + rng.normal(0, 0.25, (n, 1, 3 * J))
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5  # minimum jerk
+    return (start + (goal - start) * s + rng.normal(0, 0.005, (n, T, 3 * J))).astype(np.float32)
+
+
+def run_demo(quick: bool = False, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    n = 50 if quick else 200
+    pairs = 2**12 if quick else 2**18
+    results: dict = {}
+    stages = tqdm(total=4, desc="iamp demo", unit="stage")
+
+    X = _windows(rng, n)
+    D, c, r = _timed(jax.jit(kernels.dtw_matrix), X, X)
+    results["dtw_matrix"] = dict(
+        shape=list(D.shape), compile_s=c, run_ms=r * 1e3, us_per_pair=r / n**2 * 1e6
+    )
+    stages.update()
+
+    sigma = kernels.gak_sigma(X, seed=seed)
+    G, c, r = _timed(jax.jit(kernels.gak_matrix), X, X, sigma)
+    eig_min = float(np.linalg.eigvalsh(np.asarray(G, np.float64)).min())
+    results["gak_matrix"] = dict(
+        shape=list(G.shape), sigma=sigma, compile_s=c, run_ms=r * 1e3, min_eigenvalue=eig_min
+    )
+    stages.update()
+
+    x = np.sort(rng.uniform(-3, 3, 500))
+    y = np.sin(2 * x) + 0.1 * rng.normal(size=500)
+    z = np.linspace(-3, 3, 30)
+    xs = np.linspace(-3.5, 3.5, 200)
+
+    def se(a, b):
+        return jnp.exp(-0.5 * (a[:, None] - b[None, :]) ** 2 / 0.5**2)
+
+    def fit(xx, yy):
+        return kernels.fitc_predict(
+            se(z, z), se(z, xx), jnp.ones(len(xx)), yy, 0.01, se(z, xs), jnp.ones(len(xs))
+        )
+
+    (mean, var), c, r = _timed(jax.jit(fit), x, y)
+    rmse = float(np.sqrt(np.mean((np.asarray(mean) - np.sin(2 * xs)) ** 2)))
+    results["fitc"] = dict(N=500, M=30, compile_s=c, run_ms=r * 1e3, rmse_vs_truth=rmse)
+    stages.update()
+
+    Q, _ = np.linalg.qr(rng.normal(size=(pairs, 3, 3)))
+    sig = rng.uniform(0.02, 0.15, (pairs, 3))
+    S = ((Q * sig[:, None, :] ** 2) @ np.transpose(Q, (0, 2, 1))).astype(np.float32)
+    mu = (rng.normal(size=(pairs, 3)) * 0.3).astype(np.float32)
+    o = np.zeros((pairs, 3), np.float32)
+    rad = rng.uniform(0.08, 0.2, pairs).astype(np.float32)
+    B, c, r = _timed(jax.jit(jax.vmap(kernels.sphere_collision_bound)), mu, S, o, rad)
+    B = np.asarray(B)
+    # Monte Carlo check on a few pairs
+    idx = rng.choice(pairs, 64, replace=False)
+    ok = 0
+    for i in idx:
+        smp = rng.multivariate_normal(mu[i], S[i], size=4000)
+        p = np.mean(np.linalg.norm(smp - o[i], axis=1) <= rad[i])
+        ok += B[i] >= p - 4 * np.sqrt(max(p * (1 - p), 1 / 4000) / 4000)
+    results["collision_bound"] = dict(
+        pairs=pairs,
+        compile_s=c,
+        run_ms=r * 1e3,
+        Mbounds_per_s=pairs / r / 1e6,
+        mc_checked=len(idx),
+        mc_bound_held=int(ok),
+    )
+    stages.update()
+    stages.close()
+
+    print(f"\niamp-jax kernel tour ({jax.devices()[0].platform}, float32)")
+    print(f"{'stage':<18}{'compile s':>10}{'run ms':>10}  result")
+    rows = [
+        (
+            "dtw_matrix",
+            results["dtw_matrix"],
+            f"{n}x{n} windows, {results['dtw_matrix']['us_per_pair']:.2f} us/pair",
+        ),
+        ("gak_matrix", results["gak_matrix"], f"PSD: min eigenvalue {eig_min:.2e}"),
+        ("fitc_predict", results["fitc"], f"N=500, M=30, RMSE vs truth {rmse:.3f}"),
+        (
+            "collision_bound",
+            results["collision_bound"],
+            f"{results['collision_bound']['Mbounds_per_s']:.1f} M bounds/s; bound >= MC in "
+            f"{ok}/{len(idx)}",
+        ),
+    ]
+    for name, rres, text in rows:
+        print(f"{name:<18}{rres['compile_s']:>10.2f}{rres['run_ms']:>10.2f}  {text}")
+    return results

@@ -1,0 +1,114 @@
+"""Packaging: the wheel ships iamp_jax.kernels from kernels/, the leaf rule, the CLI."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(REPO),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(out),
+        ],
+        check=True,
+    )
+    (whl,) = out.glob("iamp_jax-*.whl")
+    return whl
+
+
+def test_wheel_imports_kernels_outside_source_tree(wheel, tmp_path):
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "iamp_jax/kernels/__init__.py" in names
+    assert not any(n.startswith("kernels/") for n in names)
+    target = tmp_path / "site"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-deps",
+            "-q",
+            "--target",
+            str(target),
+            str(wheel),
+        ],
+        check=True,
+    )
+    code = (
+        "import iamp_jax.kernels as k, numpy as np; "
+        "print(k.__file__); print(float(k.dtw(np.zeros((3, 2)), np.ones((4, 2)))))"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(target)},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    path, value = res.stdout.split()
+    assert Path(path).resolve().is_relative_to(target.resolve())
+    # 4 aligned cells of squared cost 2 each: sqrt(8)
+    assert float(value) == pytest.approx(8**0.5, rel=1e-6)
+
+
+def test_kernels_is_a_leaf():
+    for src in (REPO / "kernels").glob("*.py"):
+        text = src.read_text()
+        assert "iamp_jax" not in re.sub(r'""".*?"""', "", text, flags=re.S), src
+        assert not re.search(r"^\s*(import kernels|from kernels)", text, flags=re.M), src
+        for m in re.finditer(r"^\s*(?:import|from)\s+([\w.]+)", text, flags=re.M):
+            assert m.group(1).split(".")[0] in {
+                "jax",
+                "numpy",
+                "__future__",
+                "typing",
+                "",
+            } or m.group(1).startswith("."), (src, m.group(1))
+
+
+def test_cli_version_and_help():
+    out = subprocess.run(
+        [sys.executable, "-m", "iamp_jax.cli", "--version"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    from iamp_jax import __version__
+
+    assert __version__ in out.stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "iamp_jax.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    assert "demo" in out.stdout and "bench" in out.stdout
+
+
+def test_demo_quick_runs(tmp_path):
+    import json
+
+    from iamp_jax.cli import main
+
+    out = tmp_path / "demo.json"
+    assert main(["demo", "--quick", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["collision_bound"]["mc_bound_held"] == res["collision_bound"]["mc_checked"]
+    assert res["gak_matrix"]["min_eigenvalue"] > -1e-4
