@@ -167,11 +167,14 @@ def _big(dtype) -> float:
 
 
 def _smin3(a, b, c, soft: bool):
-    mn = jnp.minimum(jnp.minimum(a, b), c)
+    lo = jnp.minimum(jnp.minimum(a, b), c)
     if not soft:
-        return mn
-    s = jnp.exp(mn - a) + jnp.exp(mn - b) + jnp.exp(mn - c)
-    return mn - jnp.log(s)
+        return lo
+    # -log(e^-a + e^-b + e^-c) with the smallest term factored out: two exps, one log1p.
+    ab_lo, ab_hi = jnp.minimum(a, b), jnp.maximum(a, b)
+    hi = jnp.maximum(ab_hi, c)
+    mid = jnp.maximum(ab_lo, jnp.minimum(ab_hi, c))
+    return lo - jnp.log1p(jnp.exp(lo - mid) + jnp.exp(lo - hi))
 
 
 def align(costs: FrameCosts, local=None, soft: bool = False, mask=None, x_len=None, y_len=None):
