@@ -39,12 +39,26 @@ class FrameCosts(NamedTuple):
     """
 
     g: jax.Array
-    """Cross products: (n, A, m, B) in cross mode, (n, m, P) in paired mode."""
+    """Cross products: (n, A, m, B) in cross mode, (n, m, P) in paired mode; with
+    ``direct`` the local costs themselves, in the same layout."""
     xx: jax.Array
     """(n, A) or (n, P) squared norms of the (centred) frames of X."""
     yy: jax.Array
     """(m, B) or (m, P) squared norms of the (centred) frames of Y."""
     paired: bool
+    direct: bool = False
+
+    def full(self):
+        """All squared distances in the layout of ``g``."""
+        if self.paired:
+            d2 = self.xx[:, None, :] + self.yy[None, :, :] - 2.0 * self.g
+        else:
+            d2 = self.xx[:, :, None, None] + self.yy[None, None, :, :] - 2.0 * self.g
+        return jnp.maximum(d2, 0.0)
+
+    def mapped(self, local) -> FrameCosts:
+        """Apply an elementwise local cost to every cell once (before the sweep)."""
+        return self._replace(g=local(self.full()), direct=True)
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -59,6 +73,10 @@ class FrameCosts(NamedTuple):
         """(n, P) squared distances of cells (i, jrow[i]); jrow is (n,) int."""
         n, _, P = self.shape
         rows = jnp.arange(n)
+        if self.direct:
+            if self.paired:
+                return self.g[rows, jrow]
+            return self.g[rows, :, jrow, :].reshape(n, P)
         if self.paired:
             cross = self.g[rows, jrow]  # (n, P)
             yy = self.yy[jrow]
@@ -183,7 +201,8 @@ def align(costs: FrameCosts, local=None, soft: bool = False, mask=None, x_len=No
     Args:
       costs: the pairs' squared frame distances (``frame_costs``).
       local: optional elementwise map from squared distance to local cost (default: the
-        squared distance itself, i.e. DTW).
+        squared distance itself, i.e. DTW). It is applied once to the n * m cells before
+        the sweep, not to the padded anti-diagonal slots.
       soft: False for the hard minimum (DTW), True for the log-domain soft minimum (GAK).
       mask: optional static (n, m) bool numpy array; False cells are forbidden.
       x_len: optional (P,) int lengths of the first series (default n).
@@ -214,13 +233,13 @@ def align(costs: FrameCosts, local=None, soft: bool = False, mask=None, x_len=No
         i_end = (x_len - 1)[None, :]
 
     fill_up = jnp.full((1, P), big, dtype)
+    if local is not None:
+        costs = costs.mapped(local)
 
     def step(carry, inp):
         prev1, prev2, out = carry  # V on diagonals k-1 and k-2, (n, P)
         k, jrow, ok = inp
         c_k = costs.diagonal(jrow)
-        if local is not None:
-            c_k = local(c_k)
         c_k = jnp.where(ok[:, None], c_k, big)
         up = jnp.concatenate([fill_up, prev1[:-1]], axis=0)  # V[i-1, j]
         corner = jnp.where(k == 0, 0.0, big).astype(dtype)  # V[-1, -1] = 0
