@@ -55,8 +55,7 @@ def run(log2n: int = 18, out: str | None = None):
     compile_s, run_s = time_jax(f, *args32, repeats=20)
     ours = np.asarray(f(*args32))
     diag = [mu, np.diagonal(S, axis1=1, axis2=2).copy(), o, r]
-    fd = jax.jit(jax.vmap(kernels.sphere_collision_bound))
-    cd, rd = time_jax(fd, *[a.astype(np.float32) for a in diag], repeats=20)
+    cd, rd = time_jax(f, *[a.astype(np.float32) for a in diag], repeats=20)  # retraces: (3,) cov
     t_np = time_py(lambda: numpy_bisection_bound(mu, S, o, r), repeats=2)
     ref = numpy_bisection_bound(mu, S, o, r)
     rel = np.abs(ours - ref) / np.maximum(ref, 1e-30)
