@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -72,3 +73,12 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
+
+
+def main(run, size_flag: str, default: int, help_text: str):
+    """Command-line entry of one benchmark: ``--SIZE N`` and ``--json FILE``."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument(f"--{size_flag}", type=int, default=default, help=help_text)
+    ap.add_argument("--json", help="where to write the JSON (default bench/results/)")
+    a = ap.parse_args()
+    run(getattr(a, size_flag), out=a.json)

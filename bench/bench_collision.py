@@ -6,11 +6,9 @@ Run: python bench/bench_collision.py [--log2n 18] [--json FILE]
 
 from __future__ import annotations
 
-import argparse
-
 import jax
 import numpy as np
-from _common import report, time_jax, time_py
+from _common import main, report, time_jax, time_py
 
 from iamp_jax import kernels
 
@@ -91,8 +89,4 @@ def run(log2n: int = 18, out: str | None = None):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--log2n", type=int, default=18)
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    run(a.log2n, out=a.json)
+    main(run, "log2n", 18, "log2 of the number of pairs")

@@ -6,11 +6,9 @@ Run: python bench/bench_dtw.py [--n 200] [--json FILE]
 
 from __future__ import annotations
 
-import argparse
-
 import jax
 import numpy as np
-from _common import report, time_jax, time_py
+from _common import main, report, time_jax, time_py
 
 from iamp_jax import kernels
 
@@ -66,8 +64,4 @@ def run(n: int = 200, T: int = 15, D: int = 30, out: str | None = None, peers: b
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=200)
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    run(a.n, out=a.json)
+    main(run, "n", 200, "number of windows")

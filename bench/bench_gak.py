@@ -6,11 +6,9 @@ Run: python bench/bench_gak.py [--n 100] [--json FILE]
 
 from __future__ import annotations
 
-import argparse
-
 import jax
 import numpy as np
-from _common import report, time_jax, time_py
+from _common import main, report, time_jax, time_py
 
 from iamp_jax import kernels
 
@@ -36,8 +34,4 @@ def run(n: int = 100, T: int = 15, D: int = 30, out: str | None = None, peers: b
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=100)
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    run(a.n, out=a.json)
+    main(run, "n", 100, "number of windows")

@@ -26,6 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ._validate import check_lengths, check_series
+
 __all__ = ["FrameCosts", "frame_costs", "pair_costs", "band_mask", "align"]
 
 
@@ -256,54 +258,3 @@ def align(costs: FrameCosts, local=None, soft: bool = False, mask=None, x_len=No
     if readout:
         return out
     return v_last[n - 1]
-
-
-def as_float(x, name: str):
-    """Convert to a JAX floating array (float32 by default, float64 kept under x64)."""
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.result_type(float))
-    return x
-
-
-def is_concrete(x) -> bool:
-    """True when ``x`` holds values on the host side (not a tracer inside jit/vmap/grad)."""
-    return not isinstance(x, jax.core.Tracer)
-
-
-def check_finite(x, name: str):
-    """Raise a clear error for NaN/inf in a concrete array (skipped under tracing)."""
-    if is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
-        raise ValueError(
-            f"{name} contains NaN or inf values. Fill or drop missing frames first "
-            "(pass per-series lengths for ragged batches instead of NaN padding)."
-        )
-    return x
-
-
-def check_series(x, name: str, batched: bool):
-    """Validate a series (n, d) or a batch (A, n, d); returns it as a float array."""
-    x = check_finite(as_float(x, name), name)
-    want = 3 if batched else 2
-    shape = "(A, n, d)" if batched else "(n, d)"
-    if x.ndim != want:
-        raise ValueError(
-            f"{name} must have shape {shape}, got {x.shape}. Reshape univariate series to (n, 1)."
-        )
-    if x.shape[-2] < 1:
-        raise ValueError(f"{name} has no frames (shape {x.shape}).")
-    return x
-
-
-def check_lengths(lengths, count: int, n: int, name: str):
-    """Validate optional per-series lengths; concrete values are range-checked."""
-    if lengths is None:
-        return None
-    lengths = jnp.asarray(lengths)
-    if lengths.shape != (count,):
-        raise ValueError(f"{name} must have shape ({count},), got {lengths.shape}.")
-    if is_concrete(lengths):
-        lo, hi = int(np.min(np.asarray(lengths))), int(np.max(np.asarray(lengths)))
-        if lo < 1 or hi > n:
-            raise ValueError(f"{name} must lie in [1, {n}], got values in [{lo}, {hi}].")
-    return lengths.astype(jnp.int32)

@@ -37,6 +37,8 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from ._validate import as_float
+
 __all__ = [
     "CovFactors",
     "cov_factors",
@@ -177,16 +179,15 @@ def _log_bound(maha, f: CovFactors, radius):
 
 
 def _prepare(mu, cov, center, radius):
-    mu = jnp.asarray(mu)
-    dtype = jnp.result_type(mu, jnp.asarray(center), jnp.asarray(radius), float)
-    mu = mu.astype(dtype)
-    center = jnp.asarray(center, dtype)
-    radius = jnp.asarray(radius, dtype)
+    mu, cov = as_float(mu, "mu"), as_float(cov, "cov")
+    center, radius = as_float(center, "center"), as_float(radius, "radius")
+    dtype = jnp.result_type(mu, center, radius)
+    mu, center, radius, cov = (a.astype(dtype) for a in (mu, center, radius, cov))
     if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
         raise ValueError(
             f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
         )
-    return mu, cov_factors(jnp.asarray(cov, dtype)), center, radius
+    return mu, cov_factors(cov), center, radius
 
 
 def sphere_x_max(mu, cov, center, radius, *, iters: int = NEWTON_ITERS):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._alignment import align, band_mask, check_series, pair_costs
+from ._alignment import align, band_mask, pair_costs
+from ._validate import check_series
 
 __all__ = ["dtw", "dtw_matrix"]
 

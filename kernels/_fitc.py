@@ -22,7 +22,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax.scipy.linalg import solve_triangular
 
-from ._alignment import as_float, is_concrete
+from ._validate import as_float, is_concrete
 
 __all__ = ["fitc_predict", "fitc_log_marginal_likelihood", "default_jitter"]
 

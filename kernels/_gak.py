@@ -16,7 +16,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._alignment import align, check_series, is_concrete, pair_costs
+from ._alignment import align, pair_costs
+from ._validate import check_series, is_concrete
 
 __all__ = ["gak", "gak_matrix", "log_gak_matrix", "gak_sigma"]
 

@@ -234,3 +234,10 @@ def test_bad_shapes():
         kernels.max_collision_bound(
             np.zeros((2, 4)), [1.0], np.zeros((1, 2, 1, 3)), np.zeros((1, 2, 1, 3)), [0.1]
         )
+
+
+def test_nan_input_error():
+    with pytest.raises(ValueError, match="cov contains NaN"):
+        kernels.sphere_collision_bound([0.3, 0, 0], np.full(3, np.nan), [0, 0, 0], 0.1)
+    with pytest.raises(ValueError, match="mu contains NaN"):
+        kernels.sphere_x_max([np.nan, 0, 0], np.eye(3), [0, 0, 0], 0.1)

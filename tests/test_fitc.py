@@ -172,3 +172,11 @@ def test_shape_errors(problem):
         kernels.fitc_predict(p["Kuu"], p["Kuf"], p["kff"], p["y"], p["nv"], p["Kus"][:-1], p["kss"])
     with pytest.raises(ValueError, match="kdiag_ss must have shape"):
         kernels.fitc_predict(p["Kuu"], p["Kuf"], p["kff"], p["y"], p["nv"], p["Kus"], p["kss"][:-1])
+
+
+def test_nan_input_error(problem):
+    p = problem
+    y = p["y"].copy()
+    y[3, 1] = np.nan
+    with pytest.raises(ValueError, match="y contains NaN"):
+        kernels.fitc_log_marginal_likelihood(p["Kuu"], p["Kuf"], p["kff"], y, p["nv"])
