@@ -1,0 +1,44 @@
+"""Human data model: skeletons, demonstrations, features, loaders, synthetic data.
+
+``synthetic.table_task(...)`` generates the embedded default database.
+"""
+
+from . import synthetic as synthetic
+from ._data import FORMAT_VERSION as FORMAT_VERSION
+from ._data import Demonstration as Demonstration
+from ._data import MotionDatabase as MotionDatabase
+from ._features import FeatureConfig as FeatureConfig
+from ._features import Windows as Windows
+from ._features import features as features
+from ._features import fill_invalid as fill_invalid
+from ._features import frame_features as frame_features
+from ._features import windows as windows
+from ._io import load_csv as load_csv
+from ._io import load_kinect_text as load_kinect_text
+from ._io import load_npz as load_npz
+from ._io import save_csv as save_csv
+from ._io import save_npz as save_npz
+from ._skeleton import FULL_BODY_21 as FULL_BODY_21
+from ._skeleton import KINECT_UPPER_10 as KINECT_UPPER_10
+from ._skeleton import Skeleton as Skeleton
+
+__all__ = [
+    "Skeleton",
+    "KINECT_UPPER_10",
+    "FULL_BODY_21",
+    "Demonstration",
+    "MotionDatabase",
+    "FORMAT_VERSION",
+    "FeatureConfig",
+    "Windows",
+    "features",
+    "frame_features",
+    "fill_invalid",
+    "windows",
+    "load_npz",
+    "save_npz",
+    "load_csv",
+    "save_csv",
+    "load_kinect_text",
+    "synthetic",
+]
