@@ -27,7 +27,7 @@ def is_concrete(x) -> bool:
 
 def check_finite(x, name: str):
     """Raise a clear error for NaN/inf in a concrete array (skipped under tracing)."""
-    if is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
+    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
         raise ValueError(
             f"{name} contains NaN or inf values. Fill or drop missing values first (for "
             "ragged series, pass per-series lengths instead of NaN padding)."

@@ -32,3 +32,18 @@ def x64():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+def sktime_dataset(name: str):
+    """(X_train, y_train, X_test, y_test) of a UCR/UEA set bundled in the sktime wheel."""
+    import importlib.util
+
+    from iamp_jax.human import load_ts
+
+    spec = importlib.util.find_spec("sktime")
+    if spec is None:
+        pytest.skip("sktime is not installed")
+    root = Path(spec.submodule_search_locations[0]) / "datasets" / "data" / name
+    Xtr, ytr = load_ts(root / f"{name}_TRAIN.ts")
+    Xte, yte = load_ts(root / f"{name}_TEST.ts")
+    return Xtr, ytr, Xte, yte

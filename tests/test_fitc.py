@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import shared_data_dir
 
+from conftest import shared_data_dir
 from iamp_jax import kernels
 
 

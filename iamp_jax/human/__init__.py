@@ -16,6 +16,7 @@ from ._features import windows as windows
 from ._io import load_csv as load_csv
 from ._io import load_kinect_text as load_kinect_text
 from ._io import load_npz as load_npz
+from ._io import load_ts as load_ts
 from ._io import save_csv as save_csv
 from ._io import save_npz as save_npz
 from ._skeleton import FULL_BODY_21 as FULL_BODY_21
@@ -40,5 +41,6 @@ __all__ = [
     "load_csv",
     "save_csv",
     "load_kinect_text",
+    "load_ts",
     "synthetic",
 ]

@@ -29,7 +29,7 @@ import numpy as np
 from ._data import Demonstration
 from ._skeleton import Skeleton
 
-__all__ = ["save_npz", "load_npz", "save_csv", "load_csv", "load_kinect_text"]
+__all__ = ["save_npz", "load_npz", "save_csv", "load_csv", "load_kinect_text", "load_ts"]
 
 
 def _file(path) -> Path:
@@ -165,3 +165,33 @@ def load_kinect_text(
         pos, valid = pos[:, joint_order], valid[:, joint_order]
     lab = np.broadcast_to(np.asarray(labels, np.int64), (T,)).copy()
     return Demonstration(pos, lab, fps=fps, valid=valid, subject=subject or path.stem)
+
+
+def load_ts(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a UCR/UEA ``.ts`` file (e.g. the GunPoint set bundled with sktime).
+
+    Equal-length series only; ``:`` separates dimensions and the last field is the class.
+
+    Returns:
+      ``(X (n, T, d) float64, y (n,) str)``.
+    """
+    path = _file(path)
+    X, y, in_data = [], [], False
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        if line.lower().startswith("@data"):
+            in_data = True
+            continue
+        if not in_data or line.startswith("@"):
+            continue
+        *dims, label = line.split(":")
+        X.append([[float(v) if v != "?" else np.nan for v in d.split(",")] for d in dims])
+        y.append(label)
+    if not X:
+        raise ValueError(f"{path} has no @data section with series.")
+    lengths = {len(d) for s in X for d in s}
+    if len(lengths) != 1:
+        raise ValueError(f"{path} holds series of unequal lengths {sorted(lengths)[:5]}.")
+    return np.transpose(np.asarray(X, np.float64), (0, 2, 1)), np.asarray(y)
