@@ -1,7 +1,7 @@
 """Human intention and motion prediction (paper IV).
 
-Done so far: temporal coherence (eq. 1) and the import vector machine (eq. 3). SPGP (eq. 2)
-and the eq. 4 mixture predictor follow.
+Done so far: temporal coherence (eq. 1), the import vector machine (eq. 3) and the SPGP
+(eq. 2). The eq. 4 mixture predictor (IntentionPredictor) follows.
 """
 
 from ._coherence import NextAction as NextAction
@@ -9,5 +9,17 @@ from ._coherence import TemporalCoherence as TemporalCoherence
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_predict_proba as ivm_predict_proba
+from ._spgp import SPGP as SPGP
+from ._spgp import SPGPParams as SPGPParams
+from ._spgp import spgp_predict as spgp_predict
 
-__all__ = ["TemporalCoherence", "NextAction", "IVM", "IVMParams", "ivm_predict_proba"]
+__all__ = [
+    "TemporalCoherence",
+    "NextAction",
+    "IVM",
+    "IVMParams",
+    "ivm_predict_proba",
+    "SPGP",
+    "SPGPParams",
+    "spgp_predict",
+]

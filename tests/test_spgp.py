@@ -1,0 +1,101 @@
+"""SPGP (FITC with learned hyperparameters): recovery, variance growth, exact-GP limit."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from iamp_jax import kernels
+from iamp_jax.predict import SPGP, spgp_predict
+
+
+@pytest.fixture(scope="module")
+def sine():
+    rng = np.random.default_rng(0)
+    X = np.sort(rng.uniform(-3, 3, 200))
+    Y = np.stack([np.sin(2 * X), 3 * np.cos(X)], 1) + 0.1 * rng.normal(size=(200, 2))
+    return X[:, None], Y, SPGP(kernel="se", n_pseudo=20, steps=150).fit(X[:, None], Y)
+
+
+def test_recovers_function_and_variance_grows_away(sine):
+    X, Y, m = sine
+    Xs = np.linspace(-5, 5, 101)[:, None]
+    mean, var = m.predict(Xs)
+    inside = np.abs(Xs[:, 0]) < 2.8
+    truth = np.stack([np.sin(2 * Xs[:, 0]), 3 * np.cos(Xs[:, 0])], 1)
+    rmse = np.sqrt(np.mean((mean[inside] - truth[inside]) ** 2, axis=0))
+    assert np.all(rmse < [0.06, 0.15]), rmse
+    assert np.all(var[~inside].mean(0) > 10 * var[inside].mean(0))
+    # per-channel variance follows the channel scale (3x amplitude -> ~9x variance)
+    ratio = var[:, 1] / var[:, 0]
+    assert np.all((ratio > 5) & (ratio < 15))
+    assert 0.003 < m.noise_var_ < 0.05  # standardised noise ~ 0.01/var(sin) ~ 0.02
+
+
+def test_matches_fitc_kernel_and_exact_gp_when_m_equals_n(x64):
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-2, 2, (15, 1))
+    Y = np.sin(X[:, 0]) + 0.05 * rng.normal(size=15)
+    m = SPGP(kernel="se", n_pseudo=15, steps=60).fit(X, Y)
+    p = m.params_
+    amp, ls = float(np.exp(p.log_amp)), float(np.exp(p.log_width))
+    nv = m.noise_var_
+    xs_mean, xs_scale = float(p.x_mean[0]), float(p.x_scale[0])
+    Z = (X - xs_mean) / xs_scale
+    Xq = np.linspace(-2.5, 2.5, 9)[:, None]
+    Q = (Xq - xs_mean) / xs_scale
+
+    def k(a, b):
+        return amp * np.exp(-0.5 * (a - b.T) ** 2 / ls**2)
+
+    ys = (Y - float(p.y_mean[0])) / float(p.y_scale[0])
+    Ky = k(Z, Z) + nv * np.eye(15)
+    exact_mean = k(Q, Z) @ np.linalg.solve(Ky, ys)
+    exact_var = amp - np.sum(k(Q, Z) * np.linalg.solve(Ky, k(Z, Q)).T, 1)
+    mean, var = m.predict(Xq)
+    sy = float(p.y_scale[0])
+    np.testing.assert_allclose(mean[:, 0], exact_mean * sy + float(p.y_mean[0]), atol=2e-3)
+    np.testing.assert_allclose(var[:, 0], exact_var * sy**2, atol=2e-3)
+    # and the kernels' fitc_predict on the same matrices
+    Zu = np.asarray(p.Z, np.float64)
+    fm, fv = kernels.fitc_predict(
+        k(Zu, Zu), k(Zu, Z), np.full(15, amp), ys, nv, k(Zu, Q), np.full(9, amp)
+    )
+    np.testing.assert_allclose(mean[:, 0], np.asarray(fm) * sy + float(p.y_mean[0]), atol=2e-3)
+    np.testing.assert_allclose(var[:, 0], np.asarray(fv) * sy**2, atol=2e-3)
+
+
+def test_gak_kernel_on_windows():
+    rng = np.random.default_rng(2)
+    t = np.linspace(0, 1, 8)
+    phase = rng.uniform(0, 2 * np.pi, 60)
+    X = np.sin(2 * np.pi * t[None, :] + phase[:, None])[..., None]  # (60, 8, 1) windows
+    Y = np.sin(2 * np.pi * 1.2 + phase)  # the value a bit ahead
+    m = SPGP(kernel="gak", n_pseudo=30, steps=40).fit(X[:45], Y[:45])
+    mean, var = m.predict(X[45:])
+    assert np.sqrt(np.mean((mean[:, 0] - Y[45:]) ** 2)) < 0.5 * np.std(Y)
+    assert np.all(var > 0)
+
+
+def test_predict_is_jittable(sine):
+    X, _, m = sine
+    a = spgp_predict(m.params_, X[:4].astype(np.float32))
+    b = jax.jit(spgp_predict)(m.params_, X[:4].astype(np.float32))
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-5)
+
+
+def test_bad_input(sine):
+    X, Y, m = sine
+    with pytest.raises(ValueError, match="not fitted"):
+        SPGP().predict(X)
+    with pytest.raises(ValueError, match="rows but Y has"):
+        SPGP(kernel="se").fit(X, Y[:-1])
+    bad = Y.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="Y contains NaN"):
+        SPGP(kernel="se").fit(X, bad)
+    with pytest.raises(ValueError, match="learn_pseudo=True needs kernel='se'"):
+        SPGP(kernel="gak", learn_pseudo=True)
+    with pytest.raises(ValueError, match="fitted on"):
+        m.predict(np.zeros((3, 2)))
