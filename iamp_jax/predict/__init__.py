@@ -1,7 +1,7 @@
 """Human intention and motion prediction (paper IV).
 
-Done so far: temporal coherence (eq. 1), the import vector machine (eq. 3) and the SPGP
-(eq. 2). The eq. 4 mixture predictor (IntentionPredictor) follows.
+Temporal coherence (eq. 1), the import vector machine (eq. 3), the SPGP (eq. 2) and their
+eq. 4 mixture, ``IntentionPredictor``.
 """
 
 from ._coherence import NextAction as NextAction
@@ -9,6 +9,9 @@ from ._coherence import TemporalCoherence as TemporalCoherence
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_predict_proba as ivm_predict_proba
+from ._predictor import HumanPrediction as HumanPrediction
+from ._predictor import IntentionPredictor as IntentionPredictor
+from ._predictor import PredictorConfig as PredictorConfig
 from ._spgp import SPGP as SPGP
 from ._spgp import SPGPParams as SPGPParams
 from ._spgp import spgp_predict as spgp_predict
@@ -22,4 +25,7 @@ __all__ = [
     "SPGP",
     "SPGPParams",
     "spgp_predict",
+    "IntentionPredictor",
+    "PredictorConfig",
+    "HumanPrediction",
 ]

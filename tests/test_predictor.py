@@ -1,0 +1,101 @@
+"""IntentionPredictor (eq. 4) on the synthetic 1x4 task, held-out subjects."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iamp_jax import metrics
+from iamp_jax.human import synthetic
+from iamp_jax.predict import IntentionPredictor, PredictorConfig
+from iamp_jax.task import next_actions, progress_states
+
+CFG = PredictorConfig(spgp_steps=40, ivm_sigma=5.0, ivm_lam=1e-3, max_windows=120, progress=False)
+
+
+@pytest.fixture(scope="module")
+def sequential():
+    db = synthetic.table_task(seed=0, order="0->1->2->3", n_subjects=4, demos_per_subject=2)
+    train, test = db.split_by_subject(["s03"])
+    return IntentionPredictor().fit(train, CFG), test
+
+
+def evaluate(pred, test, step=4):
+    sk, A = test.skeleton, test.n_actions
+    n_p, n_f = CFG.features.n_p, CFG.features.n_f
+    nextp, mhd = [], []
+    for d in test:
+        prog, nx = progress_states(d.labels, A), next_actions(d.labels)
+        for s in range(n_p - 1, d.n_frames - n_f, step):
+            w = slice(s - n_p + 1, s + 1)
+            if not d.valid[w].any(0).all():
+                continue  # a whole-window dropout: the predictor refuses (tested below)
+            out = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
+            if nx[s] >= 0:
+                nextp.append(float(out.next_action_proba[nx[s]]))
+            fut = d.truth[s + 1 : s + 1 + n_f]
+            h = max(sk.hands, key=lambda j: np.linalg.norm(fut[-1, j] - d.truth[s, j]))
+            mean = np.einsum("a,atjk->tjk", np.asarray(out.action_proba), np.asarray(out.mean))
+            mhd.append(float(metrics.modified_hausdorff(mean[:, h], fut[:, h])))
+    return np.array(nextp), np.array(mhd)
+
+
+def test_sequential_next_action_and_hand_mhd(sequential):
+    pred, test = sequential
+    nextp, mhd = evaluate(pred, test)
+    assert np.mean(nextp > 0.9) > 0.95  # true next action > 0.9 almost everywhere
+    assert np.mean(mhd) <= 0.067, np.mean(mhd)  # the paper's 1x4 figure: 6.7 cm
+
+
+def test_prediction_shapes_probabilities_and_dropouts(sequential):
+    pred, test = sequential
+    d = test[0]
+    pos = d.truth[30:40].copy()
+    valid = np.ones((10, 10), bool)
+    valid[3:7] = False  # a dropout inside the window
+    pos[3:7] = np.nan
+    out = pred.predict(pos, [0, 0, 0, 0], valid=valid)
+    assert out.mean.shape == (4, 15, 10, 3) and out.var.shape == (4, 15, 10, 3)
+    np.testing.assert_allclose(float(out.action_proba.sum()), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(float(out.next_action_proba.sum()), 1.0, rtol=1e-5)
+    assert np.all(np.isfinite(out.mean)) and np.all(np.asarray(out.var) > 0)
+    assert out.dt == pytest.approx(1 / 15)
+
+
+def test_unseen_progress_state_falls_back(sequential):
+    pred, test = sequential
+    d = test[0]
+    out = pred.predict(d.positions[20:30], [0, 1, 1, 0], valid=d.valid[20:30])
+    assert out.source == "nearest-progress"
+    assert np.all(np.isfinite(out.mean))
+
+
+def test_save_load_roundtrip_and_corruption(sequential, tmp_path):
+    pred, test = sequential
+    path = pred.save(tmp_path / "pred.npz")
+    back = IntentionPredictor.load(path)
+    d = test[0]
+    a = pred.predict(d.truth[40:50], [1, 0, 0, 0])
+    b = back.predict(d.truth[40:50], [1, 0, 0, 0])
+    np.testing.assert_allclose(np.asarray(a.mean), np.asarray(b.mean), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.action_proba), np.asarray(b.action_proba), rtol=1e-6)
+    raw = bytearray(path.read_bytes())
+    raw[len(raw) // 3] ^= 0x55
+    (tmp_path / "bad.npz").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="corrupt|not a readable"):
+        IntentionPredictor.load(tmp_path / "bad.npz")
+
+
+def test_bad_input(sequential):
+    pred, test = sequential
+    d = test[0]
+    with pytest.raises(ValueError, match=r"positions must have shape \(10, 10, 3\)"):
+        pred.predict(d.positions[20:30, :9], [0, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"progress must have shape \(4,\)"):
+        pred.predict(d.truth[20:30], [0, 0])
+    with pytest.raises(ValueError, match="untracked in the whole window"):
+        pred.predict(np.full((10, 10, 3), np.nan), [0, 0, 0, 0])
+    with pytest.raises(ValueError, match="not fitted"):
+        IntentionPredictor().predict(d.truth[20:30], [0, 0, 0, 0])
+    with pytest.raises(ValueError, match="needs a MotionDatabase"):
+        IntentionPredictor().fit([d])
