@@ -69,7 +69,7 @@ def test_database_save_load_roundtrip_and_corruption(tmp_path):
     (tmp_path / "bad.npz").write_bytes(bytes(raw))
     with pytest.raises(ValueError, match="corrupt|not a readable"):
         MotionDatabase.load(tmp_path / "bad.npz")
-    with pytest.raises(ValueError, match="no such motion database"):
+    with pytest.raises(ValueError, match="no such MotionDatabase file"):
         MotionDatabase.load(tmp_path / "missing.npz")
 
 

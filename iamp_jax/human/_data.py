@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .._archive import read_archive, write_archive
 from ._skeleton import FULL_BODY_21, KINECT_UPPER_10, Skeleton
 
 __all__ = ["Demonstration", "MotionDatabase", "FORMAT_VERSION"]
@@ -178,7 +176,6 @@ class MotionDatabase:
 
     def save(self, path) -> Path:
         """Write an ``.npz`` file: versioned, with a SHA-256 checksum of the arrays."""
-        path = Path(path)
         arrays: dict[str, np.ndarray] = {}
         for i, d in enumerate(self.demonstrations):
             for k in ("positions", "labels", "valid", "inferred", "objects", "truth"):
@@ -186,53 +183,19 @@ class MotionDatabase:
                 if v is not None:
                     arrays[f"d{i}_{k}"] = v
         header = dict(
-            format="iamp_jax.MotionDatabase",
-            version=FORMAT_VERSION,
             skeleton=dataclasses.asdict(self.skeleton),
             action_names=list(self.action_names),
             demos=[dict(fps=d.fps, subject=d.subject) for d in self.demonstrations],
             meta=self.meta,
-            checksum=_checksum(arrays),
         )
-        buf = io.BytesIO()
-        np.savez_compressed(
-            buf, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays
-        )
-        path.write_bytes(buf.getvalue())
-        return path
+        return write_archive(path, "iamp_jax.MotionDatabase", FORMAT_VERSION, header, arrays)
 
     @classmethod
     def load(cls, path) -> MotionDatabase:
         """Read a file written by ``save``; ValueError on a corrupt or mismatched file."""
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"no such motion database file: {path}")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                header = json.loads(bytes(z["__header__"]).decode())
-                arrays = {k: z[k] for k in z.files if k != "__header__"}
-        except Exception as e:  # zip/npz/json errors all mean the same to the user
-            raise ValueError(f"{path} is not a readable MotionDatabase file ({e}).") from None
-        if header.get("format") != "iamp_jax.MotionDatabase":
-            raise ValueError(f"{path} is not a MotionDatabase file.")
-        if header.get("version") != FORMAT_VERSION:
-            raise ValueError(
-                f"{path} has format version {header.get('version')}; this iamp-jax reads "
-                f"version {FORMAT_VERSION}."
-            )
-        if _checksum(arrays) != header.get("checksum"):
-            raise ValueError(f"{path} is corrupt: its checksum does not match its contents.")
+        header, arrays = read_archive(path, "iamp_jax.MotionDatabase", FORMAT_VERSION)
         sk = header["skeleton"]
-        skeleton = Skeleton(
-            **{
-                k: (
-                    tuple(tuple(x) if isinstance(x, list) else x for x in v)
-                    if isinstance(v, list)
-                    else v
-                )
-                for k, v in sk.items()
-            }
-        )
+        skeleton = Skeleton.from_dict(sk)
         demos = []
         for i, info in enumerate(header["demos"]):
             kw = {
@@ -241,14 +204,3 @@ class MotionDatabase:
             }
             demos.append(Demonstration(fps=info["fps"], subject=info["subject"], **kw))
         return cls(tuple(demos), skeleton, tuple(header["action_names"]), header.get("meta", {}))
-
-
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for k in sorted(arrays):
-        a = np.ascontiguousarray(arrays[k])
-        h.update(k.encode())
-        h.update(str(a.dtype).encode())
-        h.update(str(a.shape).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()

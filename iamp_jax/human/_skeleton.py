@@ -42,6 +42,15 @@ class Skeleton:
         if any(h < 0 or h >= J for h in self.hands):
             raise ValueError("hand indices out of range.")
 
+    @classmethod
+    def from_dict(cls, d: dict) -> Skeleton:
+        """Rebuild from ``dataclasses.asdict`` output (lists back to tuples)."""
+
+        def tup(v):
+            return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
+
+        return cls(**{k: tup(v) for k, v in d.items()})
+
     @property
     def n_joints(self) -> int:
         return len(self.joints)

@@ -25,9 +25,6 @@ window with no tracked frame at all raises ValueError.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._archive import read_archive, write_archive
 from ..human import FeatureConfig, MotionDatabase, fill_invalid, frame_features, windows
 from ..task import progress_key, progress_states
 from ._coherence import TemporalCoherence
@@ -45,6 +43,7 @@ from ._spgp import SPGP, SPGPParams, spgp_predict
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
 PREDICTOR_FORMAT_VERSION = 1
+_KIND = "iamp_jax.IntentionPredictor"
 
 
 @dataclass(frozen=True)
@@ -320,8 +319,6 @@ class IntentionPredictor:
                 )
             )
         header = dict(
-            format="iamp_jax.IntentionPredictor",
-            version=PREDICTOR_FORMAT_VERSION,
             config=dataclasses.asdict(self.config_),
             skeleton=dataclasses.asdict(self.skeleton_),
             action_names=list(self.action_names_),
@@ -331,49 +328,18 @@ class IntentionPredictor:
         )
         if self.objects_ is not None:
             arrays["objects"] = np.asarray(self.objects_)
-        header["checksum"] = _checksum(arrays)
-        buf = io.BytesIO()
-        np.savez(buf, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays)
-        Path(path).write_bytes(buf.getvalue())
-        return Path(path)
+        return write_archive(path, _KIND, PREDICTOR_FORMAT_VERSION, header, arrays)
 
     @classmethod
     def load(cls, path) -> IntentionPredictor:
         """Read a file written by ``save``; ValueError on a corrupt or mismatched file."""
         from ..human import Skeleton
 
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"no such predictor file: {path}")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                header = json.loads(bytes(z["__header__"]).decode())
-                arrays = {k: z[k] for k in z.files if k != "__header__"}
-        except Exception as e:
-            raise ValueError(f"{path} is not a readable predictor file ({e}).") from None
-        if header.get("format") != "iamp_jax.IntentionPredictor":
-            raise ValueError(f"{path} is not an IntentionPredictor file.")
-        if header.get("version") != PREDICTOR_FORMAT_VERSION:
-            raise ValueError(
-                f"{path} has predictor format version {header.get('version')}; "
-                f"this iamp-jax reads version {PREDICTOR_FORMAT_VERSION}."
-            )
-        if _checksum(arrays) != header.get("checksum"):
-            raise ValueError(f"{path} is corrupt: its checksum does not match its contents.")
+        header, arrays = read_archive(path, _KIND, PREDICTOR_FORMAT_VERSION)
         self = cls()
         c = header["config"]
         self.config_ = PredictorConfig(**{**c, "features": FeatureConfig(**c["features"])})
-        sk = header["skeleton"]
-        self.skeleton_ = Skeleton(
-            **{
-                k: (
-                    tuple(tuple(x) if isinstance(x, list) else x for x in v)
-                    if isinstance(v, list)
-                    else v
-                )
-                for k, v in sk.items()
-            }
-        )
+        self.skeleton_ = Skeleton.from_dict(header["skeleton"])
         self.action_names_ = tuple(header["action_names"])
         self.fps_ = header["fps"]
         self.objects_ = jnp.asarray(arrays["objects"]) if header["has_objects"] else None
@@ -393,11 +359,3 @@ def _template(st) -> _StateModel:
     ivm = IVMParams(z, z, z, z, z, kernel=st["ivm_kernel"]) if st["has_ivm"] else None
     spgp = SPGPParams(z, z, z, z, z, z, z, z, z, kernel=st["spgp_kernel"])
     return _StateModel(ivm, z, spgp, z, z)
-
-
-def _checksum(arrays) -> str:
-    h = hashlib.sha256()
-    for k in sorted(arrays):
-        a = np.ascontiguousarray(arrays[k])
-        h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
-    return h.hexdigest()
