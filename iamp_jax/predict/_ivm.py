@@ -87,50 +87,47 @@ def _irls_terms(F, Y):
     return W, Y[:, 1:] - P
 
 
-@jax.jit
-def _newton(K, idx, mask, alpha, Y, lam):
-    """One block-diagonal Newton step of the coefficients on the active import set.
+def _systems(K, idx, mask, alpha, Y, lam):
+    """The per-class Newton systems on the active import set.
 
     K (N, N) training Gram; idx (Mmax,) import indices (padded); mask (Mmax,) active;
-    alpha (Mmax, C-1). Inactive slots decouple (identity rows) and stay 0.
+    alpha (Mmax, C-1). Inactive slots decouple (identity rows) and stay 0. Newton on H is
+    ``(KNS^T W KNS / N + lam KSS) a_new = KNS^T z / N`` with ``z = W f + (y - p)``.
+
+    Returns:
+      KNS (N, M), KSS (M, M), W (N, C-1), A (C-1, M, M), b (C-1, M), z (N, C-1).
     """
-    N = K.shape[0]
+    N, M = K.shape[0], idx.shape[0]
     KNS = K[:, idx] * mask[None, :]
     KSS = K[idx][:, idx] * (mask[:, None] * mask[None, :])
-    F = KNS @ alpha
-    W, R = _irls_terms(F, Y)
+    W, R = _irls_terms(KNS @ alpha, Y)
+    z = W * (KNS @ alpha) + R
 
-    def per_class(w, r, a):
-        # Newton on H: (KNS^T W KNS / N + lam KSS) a_new = KNS^T (W f + r) / N
+    def per_class(w, zc):
         A = (KNS * w[:, None]).T @ KNS / N + lam * KSS + jnp.diag(1.0 - mask)
-        A = A + 1e-8 * jnp.trace(A) / A.shape[0] * jnp.eye(A.shape[0])
-        b = KNS.T @ (w * (KNS @ a) + r) / N
-        return jax.scipy.linalg.solve(A, b, assume_a="pos")
+        A = A + 1e-8 * jnp.trace(A) / M * jnp.eye(M)
+        return A, KNS.T @ zc / N
 
-    new = jax.vmap(per_class, in_axes=(1, 1, 1), out_axes=1)(W, R, alpha)
-    F_new = KNS @ new
+    A, b = jax.vmap(per_class, in_axes=(1, 1))(W, z)
+    return KNS, KSS, W, A, b, z
+
+
+@jax.jit
+def _newton(K, idx, mask, alpha, Y, lam):
+    """One block-diagonal Newton step of the coefficients; returns (alpha, H)."""
+    KNS, KSS, _, A, b, _ = _systems(K, idx, mask, alpha, Y, lam)
+    new = jax.vmap(lambda a, r: jax.scipy.linalg.solve(a, r, assume_a="pos"))(A, b).T
     quad = jnp.sum(new * (KSS @ new))
-    return new, _objective(F_new, Y, lam, quad)
+    return new, _objective(KNS @ new, Y, lam, quad)
 
 
 @jax.jit
 def _score_candidates(K, idx, mask, alpha, Y, lam, cand_ok):
     """H after one Newton step on S + {l}, for every training point l (inf if not allowed)."""
     N = K.shape[0]
-    KNS = K[:, idx] * mask[None, :]
-    KSS = K[idx][:, idx] * (mask[:, None] * mask[None, :])
-    F = KNS @ alpha
-    W, R = _irls_terms(F, Y)
-    M = idx.shape[0]
-
-    def class_system(w, r, a):
-        A = (KNS * w[:, None]).T @ KNS / N + lam * KSS + jnp.diag(1.0 - mask)
-        A = A + 1e-8 * jnp.trace(A) / M * jnp.eye(M)
-        b = KNS.T @ (w * (KNS @ a) + r) / N
-        L = jnp.linalg.cholesky(A)
-        return L, b, w * (KNS @ a) + r
-
-    Ls, bs, zs = jax.vmap(class_system, in_axes=(1, 1, 1))(W, R, alpha)  # per class
+    KNS, KSS, W, A, bs, z = _systems(K, idx, mask, alpha, Y, lam)
+    Ls = jnp.linalg.cholesky(A)
+    zs = z.T
 
     def one(l):
         kNl = K[:, l]
