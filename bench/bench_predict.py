@@ -18,41 +18,14 @@ import jax
 import numpy as np
 from _common import report
 
-from iamp_jax import metrics
 from iamp_jax.human import fill_invalid, frame_features, synthetic
-from iamp_jax.predict import IntentionPredictor, PredictorConfig, ivm_predict_proba, spgp_predict
-from iamp_jax.task import next_actions, progress_states
-
-
-def evaluate(pred, test, cfg, step=2):
-    sk, A = test.skeleton, test.n_actions
-    n_p, n_f = cfg.features.n_p, cfg.features.n_f
-    lat, mhd, nextp, acc = [], [], [], []
-    for d in test:
-        prog, nx = progress_states(d.labels, A), next_actions(d.labels)
-        for s in range(n_p - 1, d.n_frames - n_f, step):
-            w = slice(s - n_p + 1, s + 1)
-            if not d.valid[w].any(0).all():
-                continue
-            t0 = time.perf_counter()
-            out = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
-            jax.block_until_ready(out.mean)
-            lat.append(time.perf_counter() - t0)
-            acc.append(int(np.argmax(out.action_proba)) == d.labels[s])
-            if nx[s] >= 0:
-                nextp.append(float(out.next_action_proba[nx[s]]))
-            fut = d.truth[s + 1 : s + 1 + n_f]
-            h = max(sk.hands, key=lambda j: np.linalg.norm(fut[-1, j] - d.truth[s, j]))
-            mean = np.einsum("a,atjk->tjk", np.asarray(out.action_proba), np.asarray(out.mean))
-            mhd.append(float(metrics.modified_hausdorff(mean[:, h], fut[:, h])))
-    lat = np.array(lat[10:]) * 1e3  # the first calls compile
-    return dict(
-        p50_ms=float(np.percentile(lat, 50)),
-        p99_ms=float(np.percentile(lat, 99)),
-        mhd_cm=100 * float(np.mean(mhd)),
-        action_acc=float(np.mean(acc)),
-        next_true_p=float(np.mean(nextp)),
-    )
+from iamp_jax.predict import (
+    IntentionPredictor,
+    PredictorConfig,
+    evaluate,
+    ivm_predict_proba,
+    spgp_predict,
+)
 
 
 def stage_breakdown(pred, d, cfg):
@@ -83,9 +56,16 @@ def stage_breakdown(pred, d, cfg):
             jax.block_until_ready(fn(*args))
             ts.append(time.perf_counter() - t0)
         rows[name] = (first, 1e3 * float(np.median(ts)))
+    pred._compiled.clear()  # measure the whole online path's compile time afresh
     t0 = time.perf_counter()
     jax.block_until_ready(pred.predict(d.positions[20:30], list(key), valid=valid).mean)
-    rows["predict() first call (compile)"] = (time.perf_counter() - t0, float("nan"))
+    first = time.perf_counter() - t0
+    ts = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        jax.block_until_ready(pred.predict(d.positions[20:30], list(key), valid=valid).mean)
+        ts.append(time.perf_counter() - t0)
+    rows["predict() (whole online path)"] = (first, 1e3 * float(np.median(ts)))
     return rows
 
 
@@ -100,7 +80,7 @@ def run(quick: bool = False, out: str | None = None):
         pred = IntentionPredictor().fit(train, cfg)
         train_s = time.perf_counter() - t0
         imports = [int(m.ivm.import_X.shape[0]) for m in pred.models_.values() if m.ivm is not None]
-        res = evaluate(pred, test, cfg)
+        res = evaluate(pred, test, step=2)
         rows.append(
             dict(
                 arrangement=arr,

@@ -1,9 +1,14 @@
-"""``iamp demo``: a tour of the numerical kernels on the sizes the pipeline uses.
+"""``iamp demo``: the main job on the embedded default data, with what exists so far.
 
-Synthetic skeleton-like windows (10 joints x 3 = 30 dims, 15 frames = 1 s at 15 Hz) are
-compared with DTW and GAK, a FITC sparse GP is fitted on a 1-D function, and the collision
-bound is evaluated for a batch of robot-sphere / human-sphere pairs and checked against
-Monte Carlo. Each stage reports its compile time and its run time separately.
+Five stages, each reporting its compile and run time separately:
+1. DTW on skeleton-like windows (10 joints x 3 = 30 dims, 15 frames = 1 s at 15 Hz).
+2. GAK on the same windows.
+3. A FITC sparse GP fitted on a 1-D function.
+4. The collision bound on a batch of robot-sphere / human-sphere pairs, checked against
+   Monte Carlo.
+5. The intention predictor, trained on the synthetic 1x4 table task and evaluated on a
+   held-out subject (hand MHD at 1 s, next-action probability, latency).
+The planner and the simulator join the demo with their issues.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import kernels
+from .human import synthetic
+from .predict import IntentionPredictor, PredictorConfig, evaluate
 
 
 def _timed(fn, *args):
@@ -42,7 +49,7 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
     n = 50 if quick else 200
     pairs = 2**12 if quick else 2**18
     results: dict = {}
-    stages = tqdm(total=4, desc="iamp demo", unit="stage")
+    stages = tqdm(total=5, desc="iamp demo", unit="stage")
 
     X = _windows(rng, n)
     D, c, r = _timed(jax.jit(kernels.dtw_matrix), X, X)
@@ -101,6 +108,25 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
         mc_bound_held=int(ok),
     )
     stages.update()
+
+    db = synthetic.table_task(
+        seed=seed, n_subjects=3 if quick else 6, demos_per_subject=2 if quick else 4
+    )
+    test_subject = db.subjects[-1]
+    train, test = db.split_by_subject([test_subject])
+    cfg = PredictorConfig(
+        spgp_steps=30 if quick else 100,
+        max_windows=80 if quick else 300,
+        ivm_sigma=5.0 if quick else None,
+        ivm_lam=1e-3 if quick else None,
+        progress=False,
+    )
+    t0 = time.perf_counter()
+    pred = IntentionPredictor().fit(train, cfg)
+    train_s = time.perf_counter() - t0
+    ev = evaluate(pred, test, step=3)
+    results["predictor"] = dict(train_s=train_s, order=db.meta["order"], **ev)
+    stages.update()
     stages.close()
 
     print(f"\niamp-jax kernel tour ({jax.devices()[0].platform}, float32)")
@@ -122,4 +148,10 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
     ]
     for name, rres, text in rows:
         print(f"{name:<18}{rres['compile_s']:>10.2f}{rres['run_ms']:>10.2f}  {text}")
+    p = results["predictor"]
+    print(
+        f"{'predictor':<18}{p['train_s']:>10.1f}{p['p50_ms']:>10.2f}  1x4 {p['order']}, held-out "
+        f"subject: hand MHD {p['mhd_cm']:.1f} cm (paper 6.7), true next action p = "
+        f"{p['next_true_p']:.2f}, p99 {p['p99_ms']:.2f} ms (train s / p50 ms)"
+    )
     return results

@@ -5,10 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from iamp_jax import metrics
 from iamp_jax.human import synthetic
-from iamp_jax.predict import IntentionPredictor, PredictorConfig
-from iamp_jax.task import next_actions, progress_states
+from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate
 
 CFG = PredictorConfig(spgp_steps=40, ivm_sigma=5.0, ivm_lam=1e-3, max_windows=120, progress=False)
 
@@ -20,31 +18,12 @@ def sequential():
     return IntentionPredictor().fit(train, CFG), test
 
 
-def evaluate(pred, test, step=4):
-    sk, A = test.skeleton, test.n_actions
-    n_p, n_f = CFG.features.n_p, CFG.features.n_f
-    nextp, mhd = [], []
-    for d in test:
-        prog, nx = progress_states(d.labels, A), next_actions(d.labels)
-        for s in range(n_p - 1, d.n_frames - n_f, step):
-            w = slice(s - n_p + 1, s + 1)
-            if not d.valid[w].any(0).all():
-                continue  # a whole-window dropout: the predictor refuses (tested below)
-            out = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
-            if nx[s] >= 0:
-                nextp.append(float(out.next_action_proba[nx[s]]))
-            fut = d.truth[s + 1 : s + 1 + n_f]
-            h = max(sk.hands, key=lambda j: np.linalg.norm(fut[-1, j] - d.truth[s, j]))
-            mean = np.einsum("a,atjk->tjk", np.asarray(out.action_proba), np.asarray(out.mean))
-            mhd.append(float(metrics.modified_hausdorff(mean[:, h], fut[:, h])))
-    return np.array(nextp), np.array(mhd)
-
-
 def test_sequential_next_action_and_hand_mhd(sequential):
     pred, test = sequential
-    nextp, mhd = evaluate(pred, test)
-    assert np.mean(nextp > 0.9) > 0.95  # true next action > 0.9 almost everywhere
-    assert np.mean(mhd) <= 0.067, np.mean(mhd)  # the paper's 1x4 figure: 6.7 cm
+    res = evaluate(pred, test, step=4)
+    assert res["next_true_p_gt_0.9"] > 0.95  # true next action > 0.9 almost everywhere
+    assert res["mhd_cm"] <= 6.7, res  # the paper's 1x4 figure
+    assert res["windows"] > 50
 
 
 def test_prediction_shapes_probabilities_and_dropouts(sequential):

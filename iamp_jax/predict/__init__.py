@@ -6,6 +6,7 @@ eq. 4 mixture, ``IntentionPredictor``.
 
 from ._coherence import NextAction as NextAction
 from ._coherence import TemporalCoherence as TemporalCoherence
+from ._evaluate import evaluate as evaluate
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_predict_proba as ivm_predict_proba
@@ -28,4 +29,5 @@ __all__ = [
     "IntentionPredictor",
     "PredictorConfig",
     "HumanPrediction",
+    "evaluate",
 ]

@@ -1,0 +1,76 @@
+"""Held-out evaluation of an IntentionPredictor, as in the paper's Table I (VII)."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+
+from .. import metrics
+from ..human import MotionDatabase
+from ..task import next_actions, progress_states
+
+__all__ = ["evaluate"]
+
+
+def evaluate(pred, db: MotionDatabase, step: int = 2) -> dict:
+    """Replay every window of ``db`` through ``pred.predict`` and score it.
+
+    The MHD follows the paper: over the next 1 s (n_f frames), the moving hand (the hand
+    that travels farther in the ground truth) compares the mixture mean
+    ``sum_c p(c) mean_c`` with the noise-free truth. Windows that lie entirely inside a
+    tracking dropout are skipped (the predictor refuses them).
+
+    Args:
+      pred: a fitted IntentionPredictor.
+      db: test demonstrations with ``truth`` (e.g. held-out subjects of the synthetic task).
+      step: evaluate every step-th frame.
+
+    Returns:
+      dict with ``windows``, ``mhd_cm`` (mean), ``mhd_cm_median``, ``action_acc`` (argmax of
+      p(c | F, p) equals the label), ``next_true_p`` (mean probability of the true next
+      action), ``next_true_p_gt_0.9`` (fraction above 0.9), and latency ``p50_ms`` /
+      ``p99_ms`` of ``predict`` (the first, compiling call per progress state excluded).
+    """
+    if any(d.truth is None for d in db):
+        raise ValueError("evaluate needs demonstrations with noise-free truth (synthetic data).")
+    cfg = pred.config_.features
+    n_p, n_f, A = cfg.n_p, cfg.n_f, db.n_actions
+    hands = db.skeleton.hands
+    lat, mhd, nextp, acc = [], [], [], []
+    for d in db:
+        prog, nx = progress_states(d.labels, A), next_actions(d.labels)
+        for s in range(n_p - 1, d.n_frames - n_f, step):
+            w = slice(s - n_p + 1, s + 1)
+            if not d.valid[w].any(0).all():
+                continue
+            warm = pred._serve(prog[s])[0] in pred._compiled  # first call per state compiles
+            t0 = time.perf_counter()
+            out = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
+            jax.block_until_ready(out.mean)
+            if warm:
+                lat.append(time.perf_counter() - t0)
+            acc.append(int(np.argmax(out.action_proba)) == d.labels[s])
+            if nx[s] >= 0:
+                nextp.append(float(out.next_action_proba[nx[s]]))
+            fut = d.truth[s + 1 : s + 1 + n_f]
+            h = max(hands, key=lambda j: np.linalg.norm(fut[-1, j] - d.truth[s, j]))
+            mean = np.einsum(
+                "a,atk->tk", np.asarray(out.action_proba), np.asarray(out.mean[:, :, h])
+            )
+            mhd.append(float(metrics.modified_hausdorff(mean, fut[:, h])))
+    if not mhd:
+        raise ValueError("no window of the test data could be evaluated.")
+    lat_ms = np.array(lat or [np.nan]) * 1e3
+    nextp = np.array(nextp)
+    return dict(
+        windows=len(mhd),
+        mhd_cm=100 * float(np.mean(mhd)),
+        mhd_cm_median=100 * float(np.median(mhd)),
+        action_acc=float(np.mean(acc)),
+        next_true_p=float(np.mean(nextp)) if len(nextp) else float("nan"),
+        **{"next_true_p_gt_0.9": float(np.mean(nextp > 0.9)) if len(nextp) else float("nan")},
+        p50_ms=float(np.percentile(lat_ms, 50)),
+        p99_ms=float(np.percentile(lat_ms, 99)),
+    )
