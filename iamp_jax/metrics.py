@@ -2,9 +2,17 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["modified_hausdorff", "smoothness"]
+
+
+def _finite(x, name):
+    if not isinstance(x, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(x))):
+        raise ValueError(f"{name} contains NaN or inf values.")
+    return x
 
 
 def modified_hausdorff(a, b):
@@ -20,7 +28,7 @@ def modified_hausdorff(a, b):
     Returns:
       () distance in the units of the points.
     """
-    a, b = jnp.asarray(a), jnp.asarray(b)
+    a, b = _finite(jnp.asarray(a), "a"), _finite(jnp.asarray(b), "b")
     if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
         raise ValueError(
             f"a and b must be (N, d) and (M, d) point sets, got {a.shape} and {b.shape}."
@@ -42,7 +50,7 @@ def smoothness(q, dt):
     Returns:
       () mean squared joint acceleration summed over joints, rad^2/s^4.
     """
-    q = jnp.asarray(q)
+    q = _finite(jnp.asarray(q), "q")
     if q.ndim != 2 or q.shape[0] < 3:
         raise ValueError(f"q must be (n + 1, dof) with at least 3 waypoints, got {q.shape}.")
     qdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / (dt * dt)

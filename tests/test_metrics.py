@@ -37,3 +37,10 @@ def test_smoothness_of_a_parabola():
     np.testing.assert_allclose(float(metrics.smoothness(q, dt)), 9 + 1, rtol=1e-4)
     with pytest.raises(ValueError, match="at least 3 waypoints"):
         metrics.smoothness(q[:2], dt)
+
+
+def test_nan_inputs_rejected():
+    with pytest.raises(ValueError, match="a contains NaN"):
+        metrics.modified_hausdorff(np.array([[np.nan, 0.0]]), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="q contains NaN"):
+        metrics.smoothness(np.full((4, 2), np.nan), 0.1)
