@@ -38,6 +38,10 @@ def wheel(tmp_path_factory) -> Path:
 def test_wheel_imports_kernels_outside_source_tree(wheel, tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     assert "iamp_jax/kernels/__init__.py" in names
+    assert (
+        "iamp_jax/robot/models/iiwa14.xml" in names
+        and "iamp_jax/robot/models/fetch_arm.xml" in names
+    )
     assert not any(n.startswith("kernels/") for n in names)
     target = tmp_path / "site"
     subprocess.run(
