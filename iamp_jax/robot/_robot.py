@@ -47,6 +47,12 @@ def _axis_angle(axis, angle):
     return jnp.eye(4, dtype=R.dtype).at[:3, :3].set(R)
 
 
+def _mm4(A, B):
+    """4x4 product as a broadcast multiply-add. Under vmap it stays elementwise; XLA:CPU
+    runs batched tiny dot products one matrix at a time (2.4x slower for 4096 configs)."""
+    return jnp.sum(A[:, :, None] * B[None, :, :], axis=1)
+
+
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Robot:
@@ -216,12 +222,12 @@ class Robot:
         frames = []
         for i, (p, j) in enumerate(zip(self.parents, self.joint_of)):
             parent = self.base.astype(dtype) if p < 0 else frames[p]
-            T = parent @ self.local[i].astype(dtype)
+            T = _mm4(parent, self.local[i].astype(dtype))
             if j >= 0:
                 a = self.anchor[i].astype(dtype)
                 R = _axis_angle(self.axis[i].astype(dtype), q[j])
-                R = R.at[:3, 3].set(a - R[:3, :3] @ a)  # rotation about the anchor point
-                T = T @ R
+                R = R.at[:3, 3].set(a - jnp.sum(R[:3, :3] * a, axis=1))  # about the anchor
+                T = _mm4(T, R)
             frames.append(T)
         return jnp.stack(frames)
 
