@@ -1,11 +1,27 @@
 """iamp-jax: intention-aware motion planning in JAX."""
 
+import jax as _jax
+
 from . import human as human
 from . import kernels as kernels
 from . import metrics as metrics
+from . import planner as planner
 from . import predict as predict
 from . import robot as robot
 from . import task as task
 from ._version import __version__ as __version__
 
-__all__ = ["kernels", "human", "task", "predict", "robot", "metrics", "__version__"]
+plan = _jax.jit(planner.plan, static_argnames="config")
+"""``planner.plan`` jitted with the config static: ``iamp.plan(problem, config=cfg)``."""
+
+__all__ = [
+    "kernels",
+    "human",
+    "task",
+    "predict",
+    "robot",
+    "planner",
+    "plan",
+    "metrics",
+    "__version__",
+]

@@ -8,6 +8,7 @@ from ._collision import CovFactors as CovFactors
 from ._collision import collision_bound_matrix as collision_bound_matrix
 from ._collision import cov_factors as cov_factors
 from ._collision import isotropic_shortcut_bound as isotropic_shortcut_bound
+from ._collision import log_bound_pairs as log_bound_pairs
 from ._collision import max_collision_bound as max_collision_bound
 from ._collision import mixture_collision_bound as mixture_collision_bound
 from ._collision import sphere_collision_bound as sphere_collision_bound
@@ -36,6 +37,7 @@ __all__ = [
     "collision_bound_matrix",
     "max_collision_bound",
     "isotropic_shortcut_bound",
+    "log_bound_pairs",
     "cov_factors",
     "CovFactors",
 ]

@@ -31,6 +31,7 @@ The Mahalanobis term needs no inverse: ``S^-1 (x - mu) = -lambda v``, so
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -48,6 +49,7 @@ __all__ = [
     "collision_bound_matrix",
     "max_collision_bound",
     "isotropic_shortcut_bound",
+    "log_bound_pairs",
     "NEWTON_ITERS",
 ]
 
@@ -188,6 +190,66 @@ def _prepare(mu, cov, center, radius):
             f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
         )
     return mu, cov_factors(cov), center, radius
+
+
+def _log_bound_env_fwd(iters, center, mu, f, radius):
+    m = tuple(mu[..., i] - center[..., i] for i in range(3))
+    inside = _dot3(m, m) <= radius * radius
+    m_out = (
+        jnp.where(inside, 2.0 * radius, m[0]),
+        jnp.where(inside, 0.0, m[1]),
+        jnp.where(inside, 0.0, m[2]),
+    )
+    v, lam = _tikhonov(m_out, f, radius, iters)
+    maha = jnp.where(inside, 0.0, lam * _dot3(v, tuple(a - b for a, b in zip(m_out, v))))
+    g = jnp.where(inside[..., None], 0.0, lam[..., None] * jnp.stack(v, axis=-1))
+    return _log_bound(jnp.maximum(maha, 0.0), f, radius), g
+
+
+def log_bound_pairs(mu, factors: CovFactors, center, radius, *, iters: int = NEWTON_ITERS):
+    """Unclipped ``log(4/3 pi r^3 N(x_max; mu, S))`` for broadcast batches of pairs.
+
+    The planner's kernel: covariance factors are computed once (``cov_factors``), the
+    log is well scaled over many orders of magnitude, and the gradient is analytic. By the
+    envelope theorem, ``d/d center = lambda* v`` and ``d/d mu = -lambda* v`` with
+    ``v = x_max - center`` (0 when mu lies in the ball), so the backward pass costs no
+    Newton iterations. Gradients flow to ``center`` and ``mu`` only; ``factors`` and
+    ``radius`` are treated as constants.
+
+    Args:
+      mu: (..., 3) means, m.
+      factors: ``cov_factors`` of (...,) covariances.
+      center: (..., 3) sphere centres, m.
+      radius: (...,) summed radii, m.
+      iters: Newton iterations (static); fewer iterations give a larger, still valid bound.
+
+    Returns:
+      (...,) log bound (+inf for singular covariances; may exceed 0, i.e. bound 1).
+    """
+    shape = jnp.broadcast_shapes(mu.shape[:-1], center.shape[:-1], jnp.shape(radius))
+    for leaf in jax.tree_util.tree_leaves(factors):
+        shape = jnp.broadcast_shapes(shape, leaf.shape)
+    mu = jnp.broadcast_to(mu, (*shape, 3))
+    center = jnp.broadcast_to(center, (*shape, 3))
+    radius = jnp.broadcast_to(radius, shape)
+    f = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(lax.stop_gradient(x), shape), factors)
+    return _log_bound_fn(iters, center, mu, f, lax.stop_gradient(radius))
+
+
+def _log_bound_fn(iters, center, mu, f, radius):
+    @functools.partial(jax.custom_vjp, nondiff_argnums=(0,))
+    def fn(iters, center, mu):
+        return _log_bound_env_fwd(iters, center, mu, f, radius)[0]
+
+    def fwd(iters, center, mu):
+        return _log_bound_env_fwd(iters, center, mu, f, radius)
+
+    def bwd(iters, g, ct):
+        d = ct[..., None] * g
+        return d, -d
+
+    fn.defvjp(fwd, bwd)
+    return fn(iters, center, mu)
 
 
 def sphere_x_max(mu, cov, center, radius, *, iters: int = NEWTON_ITERS):

@@ -1,0 +1,111 @@
+"""Human body spheres with Gaussian centres from a prediction (paper eqs. 8-9).
+
+A body sphere between joints a and b at interpolation u has centre
+``c = (1 - u) z_a + u z_b``. With independent per-channel Gaussians (DESIGN.md 5.6) its
+covariance is ``(1 - u)^2 S_a + u^2 S_b``, diagonal; full (3, 3) covariances are accepted
+by every consumer. Predicted frames are resampled linearly to the planner's waypoint times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["HumanSpheres", "human_spheres", "static_human"]
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class HumanSpheres:
+    """Gaussian-centred human spheres for A action hypotheses at T waypoints."""
+
+    weights: jax.Array
+    """(A,) action probabilities p(c | F, p), summing to <= 1."""
+    means: jax.Array
+    """(A, T, H, 3) sphere centre means, m."""
+    covs: jax.Array
+    """(A, T, H, 3) diagonal variances or (A, T, H, 3, 3) covariances, m^2."""
+    radii: jax.Array
+    """(H,) sphere radii, m."""
+
+    @property
+    def n_actions(self) -> int:
+        return self.weights.shape[0]
+
+
+def _interp_frames(x, frame_t, t):
+    """Linear interpolation of x (A, F, ...) from frame times (F,) to times (T,), clamped."""
+    i = jnp.clip(jnp.searchsorted(frame_t, t, side="right") - 1, 0, frame_t.shape[0] - 2)
+    w = jnp.clip((t - frame_t[i]) / (frame_t[i + 1] - frame_t[i]), 0.0, 1.0)
+    w = w.reshape((1, -1) + (1,) * (x.ndim - 2))
+    return (1 - w) * x[:, i] + w * x[:, i + 1]
+
+
+def human_spheres(prediction, skeleton, times, *, current=None) -> HumanSpheres:
+    """Sphere Gaussians along the body segments, at the waypoint times.
+
+    Args:
+      prediction: a ``HumanPrediction`` (mean / var (A, n_f, J, 3), frame spacing ``dt``,
+        frame k predicted at ``(k + 1) dt`` after now).
+      skeleton: the ``Skeleton`` whose segments and radii define the body spheres.
+      times: (T,) waypoint times relative to now, s. Times past the horizon hold the last
+        predicted frame.
+      current: optional (J, 3) current pose (zero variance) used for times in
+        ``[0, dt)``; without it those times take the first predicted frame.
+
+    Returns:
+      ``HumanSpheres`` with weights ``prediction.action_proba``.
+    """
+    mean, var = jnp.asarray(prediction.mean), jnp.asarray(prediction.var)
+    if mean.ndim != 4 or mean.shape[-1] != 3 or var.shape != mean.shape:
+        raise ValueError(f"prediction mean/var must be (A, n_f, J, 3), got {mean.shape}.")
+    if mean.shape[2] != skeleton.n_joints:
+        raise ValueError(
+            f"prediction has {mean.shape[2]} joints but skeleton {skeleton.name} has "
+            f"{skeleton.n_joints}; use the skeleton the predictor was trained on."
+        )
+    n_f = mean.shape[1]
+    frame_t = (jnp.arange(n_f) + 1.0) * prediction.dt
+    if current is not None:
+        cur = jnp.broadcast_to(
+            jnp.asarray(current, mean.dtype), (mean.shape[0], 1) + mean.shape[2:]
+        )
+        mean = jnp.concatenate([cur, mean], axis=1)
+        var = jnp.concatenate([jnp.zeros_like(cur) + 1e-8, var], axis=1)
+        frame_t = jnp.concatenate([jnp.zeros(1), frame_t])
+    t = jnp.asarray(times, mean.dtype)
+    m = _interp_frames(mean, frame_t.astype(mean.dtype), t)  # (A, T, J, 3)
+    v = _interp_frames(var, frame_t.astype(mean.dtype), t)
+    ja, jb, u, radius = (np.asarray(x) for x in skeleton.sphere_weights())
+    u = jnp.asarray(u, mean.dtype)[:, None]
+    centres = (1 - u) * m[:, :, ja] + u * m[:, :, jb]  # (A, T, H, 3)
+    covs = (1 - u) ** 2 * v[:, :, ja] + u**2 * v[:, :, jb]
+    return HumanSpheres(
+        weights=jnp.asarray(prediction.action_proba, mean.dtype),
+        means=centres,
+        covs=covs,
+        radii=jnp.asarray(radius, mean.dtype),
+    )
+
+
+def static_human(centres, sigma, radii, n_times: int) -> HumanSpheres:
+    """One hypothesis of spheres held still with isotropic uncertainty (for tests, demos).
+
+    Args:
+      centres: (H, 3) sphere centre means, m.
+      sigma: () or (H,) standard deviation per axis, m.
+      radii: (H,) or () radii, m.
+      n_times: T waypoints.
+    """
+    c = jnp.asarray(centres, jnp.float32)
+    H = c.shape[0]
+    s2 = jnp.broadcast_to(jnp.asarray(sigma, c.dtype) ** 2, (H,))
+    return HumanSpheres(
+        weights=jnp.ones(1, c.dtype),
+        means=jnp.broadcast_to(c, (1, n_times, H, 3)),
+        covs=jnp.broadcast_to(s2[:, None], (1, n_times, H, 3)),
+        radii=jnp.broadcast_to(jnp.asarray(radii, c.dtype), (H,)),
+    )

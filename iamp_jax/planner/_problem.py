@@ -1,0 +1,320 @@
+"""Planner inputs and outputs: PlanningProblem (traced), PlannerConfig (static), PlanResult.
+
+Everything that changes between control cycles (start, goal, delta, obstacles, cost
+weights, the human prediction, the random key) lives in the ``PlanningProblem`` pytree, so a
+change never recompiles ``plan`` (DESIGN.md 5.10). Shapes (waypoints, starts, iterations,
+the dynamic window) live in the hashable ``PlannerConfig``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..robot import Robot
+from ._human import HumanSpheres
+
+__all__ = [
+    "CostWeights",
+    "PlannerConfig",
+    "PlanningProblem",
+    "PlanResult",
+    "OK",
+    "INFEASIBLE",
+    "INVALID_INPUT",
+    "STATUS_NAMES",
+    "no_human",
+]
+
+OK, INFEASIBLE, INVALID_INPUT = 0, 1, 2
+STATUS_NAMES = ("ok", "infeasible", "invalid input")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the cost terms (traced: changing them does not recompile).
+
+    Defaults follow the authors' released code where it has one (velocity 10,
+    acceleration 0.1 in their units; human 10), rescaled to our per-waypoint means.
+    """
+
+    acceleration: float | jax.Array = 1e-3
+    """Squared joint accelerations (discrete eq. 12), per waypoint, (rad/s^2)^2."""
+    velocity: float | jax.Array = 1e-2
+    """Squared joint velocities (path length), (rad/s)^2."""
+    limits: float | jax.Array = 100.0
+    """Squared excess of |v| / v_max and |a| / a_max over ``PlannerConfig.limit_fraction``."""
+    static: float | jax.Array = 1e3
+    """Squared penetration of the static margin, m^2."""
+    self_collision: float | jax.Array = 1e3
+    """Squared penetration of the self-collision margin, m^2."""
+    human: float | jax.Array = 10.0
+    """Squared excess of the log collision bound over log(1 - delta)."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Static planner settings: one compiled program per distinct config."""
+
+    n_waypoints: int = 24
+    """Trajectory points including start and goal."""
+    n_starts: int = 32
+    """Initial trajectories (Theorem 2): the straight line plus random milestones."""
+    n_iters: int = 100
+    learning_rate: float = 0.05
+    """Adam step on joint angles, rad."""
+    window: tuple[int, int] | None = None
+    """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""
+    milestone_std: float = 0.6
+    """Spread of the random milestones around the straight line's midpoint, rad."""
+    static_margin: float = 0.02
+    """Clearance the static cost asks for, m (feasibility needs only >= 0)."""
+    self_margin: float = 0.01
+    limit_fraction: float = 0.9
+    """The cost keeps |v| and |a| below this fraction of their limits."""
+    human_log_margin: float = 0.7
+    """The cost aims at bound <= (1 - delta) exp(-margin); feasibility needs <= 1 - delta."""
+    active_pairs: int = 16
+    """Robot-human sphere pairs per waypoint whose exact bound is optimised (the rest are
+    screened by a cheap upper bound, DESIGN.md 5.2 kept rigorous in ``verify``)."""
+    reselect_every: int = 10
+    """Iterations between re-selections of the active pairs."""
+    bound_iters: int = 3
+    """Newton iterations in the optimised bound (a valid, slightly larger bound)."""
+    verify_iters: int = 8
+    """Newton iterations in the feasibility check."""
+
+    def __post_init__(self):
+        if self.n_waypoints < 3:
+            raise ValueError(f"n_waypoints must be >= 3, got {self.n_waypoints}.")
+        if self.n_starts < 1 or self.n_iters < 0:
+            raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
+        if self.window is not None:
+            a, b = self.window
+            if not 0 <= a < b <= self.n_waypoints:
+                raise ValueError(
+                    f"window {self.window} must satisfy 0 <= a < b <= n_waypoints "
+                    f"({self.n_waypoints})."
+                )
+
+    @property
+    def window_slice(self) -> slice:
+        return slice(*(self.window or (0, self.n_waypoints)))
+
+
+def no_human(n_waypoints: int) -> HumanSpheres:
+    """A weight-0 placeholder for problems without a person."""
+    return HumanSpheres(
+        weights=jnp.zeros(1),
+        means=jnp.full((1, n_waypoints, 1, 3), 1e3),
+        covs=jnp.ones((1, n_waypoints, 1, 3)),
+        radii=jnp.full((1,), 0.1),
+    )
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PlanningProblem:
+    """One planning query. Every field is traced. Build it with ``PlanningProblem.create``."""
+
+    robot: Robot
+    q_start: jax.Array
+    """(dof,) start configuration, rad (exact first waypoint)."""
+    qd_start: jax.Array
+    """(dof,) start velocity, rad/s."""
+    q_goal: jax.Array
+    """(dof,) goal configuration, rad (exact last waypoint)."""
+    times: jax.Array
+    """(T,) increasing waypoint times, s."""
+    obstacle_spheres: jax.Array
+    """(O, 4) static spheres: centre (m), radius (m)."""
+    box_poses: jax.Array
+    """(B, 4, 4) static box poses in the world."""
+    box_half: jax.Array
+    """(B, 3) box half extents, m."""
+    human: HumanSpheres
+    """Human sphere Gaussians at the T waypoints."""
+    delta: jax.Array
+    """() confidence level: the collision probability must stay <= 1 - delta."""
+    weights: CostWeights
+    key: jax.Array
+    """PRNG key for the random milestones."""
+    warm: jax.Array
+    """(T, dof) previous solution to warm-start from (used when ``use_warm``)."""
+    use_warm: jax.Array
+    """() bool: replace random start 1 by ``warm``."""
+
+    @classmethod
+    def create(
+        cls,
+        robot: Robot,
+        q_start,
+        q_goal,
+        *,
+        duration: float = 2.3,
+        n_waypoints: int = 24,
+        times=None,
+        qd_start=None,
+        obstacle_spheres=None,
+        boxes=None,
+        human: HumanSpheres | None = None,
+        delta: float = 0.95,
+        weights: CostWeights | None = None,
+        seed: int = 0,
+        warm=None,
+    ) -> PlanningProblem:
+        """Validate and assemble a problem (raises ValueError with what to fix).
+
+        Args:
+          robot: the arm.
+          q_start, q_goal: (dof,) configurations inside the joint limits, rad.
+          duration: trajectory duration when ``times`` is not given, s.
+          n_waypoints: T, when ``times`` is not given (must match ``PlannerConfig``).
+          times: (T,) increasing waypoint times, s.
+          qd_start: (dof,) start velocity (default 0).
+          obstacle_spheres: (O, 4) static spheres.
+          boxes: sequence of ``(pose (4, 4), half_extents (3,))`` static boxes.
+          human: ``HumanSpheres`` at the T waypoints (default: no person).
+          delta: confidence in (0, 1).
+          weights: ``CostWeights``.
+          seed: random milestones.
+          warm: optional (T, dof) previous trajectory.
+        """
+        dof = robot.dof
+        lim = np.asarray(robot.q_limits, np.float64)
+
+        def config(x, what):
+            x = np.asarray(x, np.float64)
+            if x.shape != (dof,):
+                raise ValueError(
+                    f"{what} must have shape ({dof},) for {robot.name}, got {x.shape}."
+                )
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"{what} contains NaN or inf: {x}.")
+            return x
+
+        q_start, q_goal = config(q_start, "q_start"), config(q_goal, "q_goal")
+        for what, x in (("q_start", q_start), ("q_goal", q_goal)):
+            bad = np.flatnonzero((x < lim[:, 0] - 1e-6) | (x > lim[:, 1] + 1e-6))
+            if bad.size:
+                j = int(bad[0])
+                raise ValueError(
+                    f"{what} joint {robot.joint_names[j]!r} = {x[j]:.4f} rad is outside its "
+                    f"limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}]; the goal is unreachable."
+                )
+        qd = np.zeros(dof) if qd_start is None else config(qd_start, "qd_start")
+        if times is None:
+            times = np.linspace(0.0, float(duration), n_waypoints)
+        times = np.asarray(times, np.float64)
+        if times.ndim != 1 or len(times) < 3 or not np.all(np.diff(times) > 0):
+            raise ValueError("times must be (T,) strictly increasing with T >= 3.")
+        T = len(times)
+        if not 0.0 < float(delta) < 1.0:
+            raise ValueError(f"delta must lie in (0, 1), got {delta}.")
+        O = np.zeros((0, 4)) if obstacle_spheres is None else np.asarray(obstacle_spheres, float)
+        if O.ndim != 2 or O.shape[1] != 4 or not np.all(np.isfinite(O)) or np.any(O[:, 3] < 0):
+            raise ValueError("obstacle_spheres must be (O, 4) finite centres and radii >= 0.")
+        poses = np.asarray([np.asarray(p, float) for p, _ in (boxes or [])]).reshape(-1, 4, 4)
+        half = np.asarray([np.asarray(h, float) for _, h in (boxes or [])]).reshape(-1, 3)
+        if not (np.all(np.isfinite(poses)) and np.all(half > 0)):
+            raise ValueError("boxes need finite (4, 4) poses and positive half extents.")
+        human = no_human(T) if human is None else human
+        _check_human(human, T)
+        warm_arr = np.zeros((T, dof)) if warm is None else np.asarray(warm, float)
+        if warm_arr.shape != (T, dof) or not np.all(np.isfinite(warm_arr)):
+            raise ValueError(f"warm must be a finite ({T}, {dof}) trajectory.")
+        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        return cls(
+            robot=robot,
+            q_start=f32(q_start),
+            qd_start=f32(qd),
+            q_goal=f32(q_goal),
+            times=f32(times),
+            obstacle_spheres=f32(O),
+            box_poses=f32(poses),
+            box_half=f32(half),
+            human=jax.tree_util.tree_map(f32, human),
+            delta=f32(delta),
+            weights=jax.tree_util.tree_map(f32, weights or CostWeights()),
+            key=jax.random.PRNGKey(seed),
+            warm=f32(warm_arr),
+            use_warm=jnp.asarray(warm is not None),
+        )
+
+    def replace(self, **changes) -> PlanningProblem:
+        """A copy with fields replaced (arrays are cast to the existing dtypes)."""
+        cast = {}
+        for k, v in changes.items():
+            old = getattr(self, k)
+            cast[k] = jnp.asarray(v, old.dtype) if isinstance(old, jax.Array) else v
+        return dataclasses.replace(self, **cast)
+
+
+def _check_human(h: HumanSpheres, T: int):
+    means, covs = np.asarray(h.means), np.asarray(h.covs)
+    w, radii = np.asarray(h.weights), np.asarray(h.radii)
+    A = w.shape[0]
+    if means.ndim != 4 or means.shape[:2] != (A, T) or means.shape[-1] != 3:
+        raise ValueError(f"human means must be (A={A}, T={T}, H, 3), got {means.shape}.")
+    H = means.shape[2]
+    if covs.shape not in ((A, T, H, 3), (A, T, H, 3, 3)):
+        raise ValueError(f"human covs must be ({A}, {T}, {H}, 3[, 3]), got {covs.shape}.")
+    if radii.shape != (H,):
+        raise ValueError(f"human radii must be ({H},), got {radii.shape}.")
+    for name, x in (("weights", w), ("means", means), ("covs", covs), ("radii", radii)):
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"human {name} contain NaN or inf.")
+    if np.any(w < 0) or w.sum() > 1 + 1e-4:
+        raise ValueError("human weights must be >= 0 and sum to <= 1.")
+    if covs.ndim == 4:
+        spd = np.all(covs > 0)
+    else:
+        sym = np.allclose(covs, np.swapaxes(covs, -1, -2), atol=1e-9)
+        spd = sym and np.all(np.linalg.eigvalsh(covs.reshape(-1, 3, 3)) > 0)
+    if not spd:
+        raise ValueError(
+            "human covariances must be symmetric positive definite; add a small jitter "
+            "(e.g. 1e-6 m^2 on the diagonal) to singular ones."
+        )
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PlanResult:
+    """What ``plan`` returns. ``status``: 0 ok, 1 infeasible, 2 invalid input."""
+
+    trajectory: jax.Array
+    """(T, dof) joint angles of the chosen start, rad (the start pose held if invalid)."""
+    times: jax.Array
+    """(T,) waypoint times, s."""
+    status: jax.Array
+    """() int: OK, INFEASIBLE or INVALID_INPUT."""
+    max_bound: jax.Array
+    """() largest collision-probability bound over the dynamic window."""
+    bound: jax.Array
+    """(T,) bound per waypoint (0 outside the window)."""
+    clearance: jax.Array
+    """() minimum static clearance, m (inf without obstacles)."""
+    self_clearance: jax.Array
+    """() minimum self-collision distance, m."""
+    cost: jax.Array
+    """() total cost of the chosen start."""
+    costs: jax.Array
+    """(n_starts,) final cost per start."""
+    feasible: jax.Array
+    """(n_starts,) bool per start."""
+    best: jax.Array
+    """() index of the chosen start."""
+
+    @property
+    def ok(self) -> bool:
+        return int(self.status) == OK
+
+    @property
+    def status_name(self) -> str:
+        return STATUS_NAMES[int(self.status)]
