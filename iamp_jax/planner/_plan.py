@@ -24,6 +24,8 @@ from ._problem import INFEASIBLE, INVALID_INPUT, OK, PlannerConfig, PlanningProb
 
 __all__ = ["plan", "initial_trajectories", "hold_if_infeasible", "input_valid"]
 
+DEFAULT_CONFIG = PlannerConfig()
+
 
 def _min_jerk(tau):
     return tau**3 * (10 - 15 * tau + 6 * tau**2)
@@ -75,7 +77,7 @@ def input_valid(problem: PlanningProblem):
     return finite & inside & spd & delta_ok & jnp.all(jnp.diff(problem.times) > 0)
 
 
-def plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig()) -> PlanResult:
+def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> PlanResult:
     """Plan a trajectory from ``problem.q_start`` to ``problem.q_goal``.
 
     Jit it with ``config`` static (``iamp.plan`` is ``jax.jit(plan, static_argnames="config")``).
