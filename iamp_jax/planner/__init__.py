@@ -34,6 +34,7 @@ from ._problem import PlannerConfig as PlannerConfig
 from ._problem import PlanningProblem as PlanningProblem
 from ._problem import PlanResult as PlanResult
 from ._problem import no_human as no_human
+from ._scenario import crossing_problem as crossing_problem
 
 __all__ = [
     "PlanningProblem",
@@ -44,6 +45,7 @@ __all__ = [
     "human_spheres",
     "static_human",
     "no_human",
+    "crossing_problem",
     "plan",
     "initial_trajectories",
     "hold_if_infeasible",

@@ -35,6 +35,14 @@ class HumanSpheres:
     def n_actions(self) -> int:
         return self.weights.shape[0]
 
+    def full_covs(self) -> jax.Array:
+        """(A, T, H, 3, 3) covariances: diagonal ones expanded. The rank of ``covs``
+        relative to ``means`` says which form it is (H = 3 would be ambiguous otherwise)."""
+        c = jnp.asarray(self.covs)
+        if c.ndim == jnp.ndim(self.means):
+            return c[..., None] * jnp.eye(3, dtype=c.dtype)
+        return c
+
 
 def _interp_frames(x, frame_t, t):
     """Linear interpolation of x (A, F, ...) from frame times (F,) to times (T,), clamped."""

@@ -71,7 +71,7 @@ def input_valid(problem: PlanningProblem):
         & (problem.q_goal >= lo - tol)
         & (problem.q_goal <= hi + tol)
     )
-    f = cov_factors(h.covs)
+    f = cov_factors(h.full_covs())
     spd = jnp.all((f.s[0] > 0) & (f.tr_adj > 0) & (f.det > 0) & (f.adj[5] > 0))
     delta_ok = (problem.delta > 0) & (problem.delta < 1)
     return finite & inside & spd & delta_ok & jnp.all(jnp.diff(problem.times) > 0)
@@ -102,7 +102,7 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
     lo, hi = problem.robot.q_limits[:, 0], problem.robot.q_limits[:, 1]
     safe = lambda x: jnp.clip(jnp.nan_to_num(x), lo, hi)  # noqa: E731
     h = problem.human
-    covs = jnp.where(valid, h.covs, jnp.ones_like(h.covs) if h.covs.ndim == 4 else jnp.eye(3))
+    covs = jnp.where(valid, h.full_covs(), jnp.eye(3, dtype=h.covs.dtype))
     prob = problem.replace(
         q_start=safe(problem.q_start),
         q_goal=safe(problem.q_goal),
@@ -115,7 +115,7 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
             radii=h.radii,
         ),
     )
-    factors = cov_factors(prob.human.covs[:, config.window_slice])
+    factors = cov_factors(prob.human.full_covs()[:, config.window_slice])
     init = initial_trajectories(prob, config)
     x0 = init[:, 1:-1]  # decision variables: interior waypoints
 

@@ -247,11 +247,16 @@ class PlanningProblem:
         )
 
     def replace(self, **changes) -> PlanningProblem:
-        """A copy with fields replaced (arrays are cast to the existing dtypes)."""
+        """A copy with fields replaced, each leaf cast to the existing leaf's dtype, so the
+        new problem hits the same compiled ``plan``. No validation: out-of-range values
+        give status INVALID_INPUT at plan time."""
         cast = {}
         for k, v in changes.items():
             old = getattr(self, k)
-            cast[k] = jnp.asarray(v, old.dtype) if isinstance(old, jax.Array) else v
+            if k == "robot":
+                cast[k] = v
+                continue
+            cast[k] = jax.tree_util.tree_map(lambda o, n: jnp.asarray(n, o.dtype), old, v)
         return dataclasses.replace(self, **cast)
 
 

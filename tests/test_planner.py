@@ -1,0 +1,206 @@
+"""Batched multi-start ITOMP: feasibility, Monte Carlo safety, Theorem 2, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import iamp_jax as iamp
+from iamp_jax.planner import (
+    INFEASIBLE,
+    INVALID_INPUT,
+    OK,
+    CostWeights,
+    PlannerConfig,
+    PlanningProblem,
+    crossing_problem,
+    derivatives,
+    hold_if_infeasible,
+    initial_trajectories,
+    static_human,
+    verify,
+)
+
+T = 16
+CFG = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return crossing_problem(n_waypoints=T, delta=0.95)
+
+
+@pytest.fixture(scope="module")
+def result(problem):
+    return iamp.plan(problem, config=CFG)
+
+
+def _moving_spheres(robot, traj):
+    S = np.asarray(jax.vmap(robot.spheres)(jnp.asarray(traj)))
+    return S[:, np.asarray(robot.sphere_moving)]
+
+
+def test_straight_line_infeasible_plan_feasible(problem, result):
+    line = initial_trajectories(problem, CFG)[0]
+    f = iamp.kernels.cov_factors(problem.human.full_covs())
+    check = verify(line, problem, CFG, f)
+    assert not bool(check["feasible"]) and float(check["max_bound"]) > 0.05
+    assert result.status_name == "ok" and int(result.status) == OK
+    assert float(result.max_bound) <= 1 - 0.95
+    assert float(result.clearance) >= 0 and float(result.self_clearance) >= 0
+    assert bool(result.feasible[result.best])
+    assert np.all(np.isfinite(np.asarray(result.trajectory)))
+
+
+def test_start_goal_exact_and_limits(problem, result):
+    q = np.asarray(result.trajectory)
+    np.testing.assert_array_equal(q[0], np.asarray(problem.q_start))
+    np.testing.assert_array_equal(q[-1], np.asarray(problem.q_goal))
+    r = problem.robot
+    assert np.all(q >= np.asarray(r.q_limits[:, 0])) and np.all(q <= np.asarray(r.q_limits[:, 1]))
+    v, a = derivatives(jnp.asarray(q), problem.times, problem.qd_start)
+    assert np.all(np.abs(np.asarray(v)) <= np.asarray(r.v_limits) * (1 + 1e-3))
+    assert np.all(np.abs(np.asarray(a)) <= np.asarray(r.a_limits) * (1 + 1e-3))
+
+
+def test_monte_carlo_collision_probability(problem, result):
+    """Sampled human centres against the robot spheres, per waypoint and per pair (eq. 7)."""
+    rng = np.random.default_rng(0)
+    h = problem.human
+    S = _moving_spheres(problem.robot, result.trajectory)  # (T, R, 4)
+    w = np.asarray(h.weights)
+    n = 20000
+    a = rng.choice(len(w), n, p=w / w.sum())
+    worst_pair, worst_union = 0.0, 0.0
+    for t in range(T):
+        mu = np.asarray(h.means[:, t])[a]  # (n, H, 3)
+        sd = np.sqrt(np.asarray(h.covs[:, t]))[a]
+        c = mu + sd * rng.normal(size=mu.shape)
+        d = np.linalg.norm(c[:, None] - S[t, None, :, None, :3], axis=-1)  # (n, R, H)
+        hit = d <= S[t, None, :, None, 3] + np.asarray(h.radii)[None, None]
+        p_pair = hit.mean(0).max()
+        p_union = hit.any(axis=(1, 2)).mean()
+        assert p_pair <= float(result.bound[t]) + 3 * np.sqrt(max(p_pair, 1e-4) / n)
+        worst_pair, worst_union = max(worst_pair, p_pair), max(worst_union, p_union)
+    assert worst_pair <= 1 - 0.95
+    assert worst_union <= 1 - 0.95  # the whole body too, on this problem
+
+
+def test_clearance_grows_with_delta():
+    """Stricter confidence keeps the arm farther from the predicted forearm (no recompile)."""
+    before = iamp.plan._cache_size()
+    gaps = []
+    for delta in (0.90, 0.95, 0.99):
+        p = crossing_problem(n_waypoints=T, delta=delta, sigma=0.05)
+        res = iamp.plan(p, config=CFG)
+        assert res.status_name == "ok", delta
+        S = _moving_spheres(p.robot, res.trajectory)
+        mu = np.asarray(p.human.means[0])  # (T, H, 3)
+        d = np.linalg.norm(S[:, :, None, :3] - mu[:, None], axis=-1)
+        gaps.append(float((d - S[:, :, None, 3] - np.asarray(p.human.radii)).min()))
+    assert gaps[0] <= gaps[1] + 1e-3 and gaps[1] <= gaps[2] + 1e-3, gaps
+    assert gaps[2] > gaps[0]
+    assert iamp.plan._cache_size() <= max(before, 1)
+
+
+def test_theorem2_success_grows_with_starts():
+    """P(some start succeeds) = 1 - (1 - p)^(n - 1): the straight line fails here, and the
+    random-milestone starts are optimised independently (vmap), so the first n of 16
+    starts are an n-start run."""
+    cfg = PlannerConfig(n_waypoints=T, n_starts=16, n_iters=30)
+    F = np.array(
+        [
+            np.asarray(iamp.plan(crossing_problem(n_waypoints=T, seed=s), config=cfg).feasible)
+            for s in range(10)
+        ]
+    )
+    p = F[:, 1:].mean()
+    assert 0.1 < p < 0.95
+    rates = [F[:, :n].any(1).mean() for n in (1, 2, 4, 8, 16)]
+    assert rates[0] == 0.0 and rates[-1] >= 0.9
+    for n, rate in zip((2, 4, 8, 16), rates[1:]):
+        pred = 1 - (1 - p) ** (n - 1)
+        assert abs(rate - pred) <= 3 * np.sqrt(pred * (1 - pred) / 10) + 0.15, (n, rate, pred)
+
+
+def test_no_recompile_across_data(problem):
+    iamp.plan(problem, config=CFG)
+    size = iamp.plan._cache_size()
+    rng = np.random.default_rng(1)
+    for i in range(20):
+        p = problem.replace(
+            q_start=problem.q_start + rng.uniform(-0.1, 0.1, 7),
+            q_goal=problem.q_goal + rng.uniform(-0.1, 0.1, 7),
+            delta=rng.uniform(0.9, 0.99),
+            box_half=problem.box_half * rng.uniform(0.9, 1.1),
+            weights=CostWeights(human=float(rng.uniform(5, 20))),
+            human=dataclasses.replace(
+                problem.human, means=problem.human.means + rng.normal(0, 0.02, (1, 1, 1, 3))
+            ),
+            key=jax.random.PRNGKey(i),
+        )
+        res = iamp.plan(p, config=CFG)
+        assert np.all(np.isfinite(np.asarray(res.trajectory)))
+    assert iamp.plan._cache_size() == size
+
+
+def test_bad_input_errors(problem):
+    r = problem.robot
+    q = np.zeros(7)
+    with pytest.raises(ValueError, match="NaN"):
+        PlanningProblem.create(r, [np.nan] + [0.0] * 6, q)
+    with pytest.raises(ValueError, match=r"shape \(7,\)"):
+        PlanningProblem.create(r, np.zeros(6), q)
+    with pytest.raises(ValueError, match="delta"):
+        PlanningProblem.create(r, q, q, delta=1.2)
+    with pytest.raises(ValueError, match="outside its limits"):
+        PlanningProblem.create(r, q, [4.0] + [0.0] * 6)
+    bad = static_human(np.zeros((2, 3)) + 0.5, 0.03, 0.05, 24)
+    bad = dataclasses.replace(bad, covs=bad.covs.at[0, 3, 1, 2].set(-1e-3))
+    with pytest.raises(ValueError, match="positive definite"):
+        PlanningProblem.create(r, q, q, human=bad)
+    with pytest.raises(ValueError, match="n_waypoints"):
+        iamp.plan(PlanningProblem.create(r, q, q, n_waypoints=10), config=CFG)
+    with pytest.raises(ValueError, match="window"):
+        PlannerConfig(n_waypoints=10, window=(4, 12))
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        dict(q_start=np.full(7, np.nan)),
+        dict(delta=1.5),
+        dict(q_goal=np.full(7, 3.1)),
+        dict(covs=-1.0),
+    ],
+    ids=["nan-start", "delta", "goal-outside-limits", "non-spd"],
+)
+def test_bad_traced_input_gives_status_not_nans(problem, change):
+    if "covs" in change:
+        h = dataclasses.replace(problem.human, covs=problem.human.covs * change["covs"])
+        p = problem.replace(human=h)
+    else:
+        p = problem.replace(**change)
+    res = iamp.plan(p, config=CFG)
+    assert int(res.status) == INVALID_INPUT and res.status_name == "invalid input"
+    for leaf in jax.tree_util.tree_leaves(res):
+        assert not np.any(np.isnan(np.asarray(leaf)))
+
+
+def test_infeasible_is_reported_and_held(problem):
+    # the forearm sits on the goal: no trajectory can end there safely
+    goal_spheres = _moving_spheres(problem.robot, problem.q_goal[None])[0]
+    h = static_human(goal_spheres[-3:, :3], 0.02, 0.06, T)
+    p = dataclasses.replace(problem, human=h)
+    res = iamp.plan(p, config=CFG)
+    assert int(res.status) == INFEASIBLE and float(res.max_bound) > 0.05
+    traj, delay = hold_if_infeasible(res, problem.q_start, 0.5)
+    np.testing.assert_allclose(np.asarray(traj), np.broadcast_to(problem.q_start, (T, 7)))
+    assert float(delay) == 0.5
+    ok = iamp.plan(problem, config=CFG)
+    traj, delay = hold_if_infeasible(ok, problem.q_start, 0.5)
+    assert float(delay) == 0.0 and np.allclose(np.asarray(traj), np.asarray(ok.trajectory))
