@@ -2,7 +2,9 @@
 
 Issue 3/5 targets: at least 300x faster than ``mjx.kinematics`` and at least 10x faster than
 pytorch-kinematics' batched FK (torch CPU). The MuJoCo C figure is per configuration.
-(Collision spheres join this benchmark when they exist.)
+Our rows: ``spheres(q)`` (FK plus the collision sphere centres: the planner's call and the
+figure the targets apply to) and ``fk(q)`` (link frames as 4x4). Speedups are relative to
+the first row.
 Run: python bench/bench_fk.py [--n 4096] [--json FILE]
 """
 
@@ -26,7 +28,17 @@ def run(n: int = 4096, out: str | None = None):
     Q = np.random.default_rng(0).uniform(lo, hi, (n, 7)).astype(np.float32)
     f = jax.jit(jax.vmap(r.fk))
     c, t = time_jax(f, Q)
-    rows = [dict(impl="iamp_jax Robot.fk (unrolled JAX, vmap)", n=n, compile_s=c, run_ms=t * 1e3)]
+    fs = jax.jit(jax.vmap(r.spheres))  # FK inside, then the sphere centres
+    cs, ts = time_jax(fs, Q)
+    rows = [
+        dict(
+            impl=f"iamp_jax spheres(q): FK + {r.n_spheres} spheres",
+            n=n,
+            compile_s=cs,
+            run_ms=ts * 1e3,
+        ),
+        dict(impl="iamp_jax Robot.fk (unrolled JAX, vmap)", n=n, compile_s=c, run_ms=t * 1e3),
+    ]
 
     m = mujoco.MjModel.from_xml_path(str(_bundled("iiwa14.xml")))
     d = mujoco.MjData(m)

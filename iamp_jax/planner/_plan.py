@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import optax
 
 from ..kernels import cov_factors
-from ._costs import screen_pairs, select_pairs, trajectory_cost, verify
+from ._costs import screen_merged, select_pairs, trajectory_cost, verify
 from ._problem import INFEASIBLE, INVALID_INPUT, OK, PlannerConfig, PlanningProblem, PlanResult
 
 __all__ = ["plan", "initial_trajectories", "hold_if_infeasible", "input_valid"]
@@ -130,7 +130,7 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
 
     def select(x):
         S = jax.vmap(prob.robot.spheres)(full(x)[win])[:, moving]
-        return select_pairs(prob, screen_pairs(prob, S, means_w, factors), means_w, factors, k)[1]
+        return select_pairs(prob, screen_merged(prob, S, means_w, factors), means_w, factors, k)[1]
 
     def cost(x, active):
         return trajectory_cost(full(x), prob, config, active)[0]

@@ -79,7 +79,7 @@ class PlannerConfig:
     """The cost keeps |v| and |a| below this fraction of their limits."""
     human_log_margin: float = 0.7
     """The cost aims at bound <= (1 - delta) exp(-margin); feasibility needs <= 1 - delta."""
-    active_pairs: int = 16
+    active_pairs: int = 8
     """Robot-human sphere pairs per waypoint whose exact bound is optimised (the rest are
     screened by a cheap upper bound, DESIGN.md 5.2 kept rigorous in ``verify``)."""
     reselect_every: int = 10

@@ -402,8 +402,8 @@ class Robot:
                 Rp, pp = self.base[:3, :3].astype(dtype), self.base[:3, 3].astype(dtype)
             else:
                 Rp, pp = Rs[p], ps[p]
-            pos = pp + Rp @ local[i, :3, 3]
-            R = Rp if self.local_identity[i] else Rp @ local[i, :3, :3]
+            pos = pp + _rot(Rp, local[i, :3, 3])
+            R = Rp if self.local_identity[i] else _rotm(Rp, local[i, :3, :3])
             if j >= 0:
                 code = self.axis_code[i]
                 if code >= 0:
@@ -414,10 +414,10 @@ class Robot:
                     cols[a], cols[b] = c * cols[a] + sn * cols[b], c * cols[b] - sn * cols[a]
                     Rj = jnp.stack(cols, axis=1)
                 else:
-                    Rj = R @ _axis_angle(self.axis[i].astype(dtype), q[j])[:3, :3]
+                    Rj = _rotm(R, _axis_angle(self.axis[i].astype(dtype), q[j])[:3, :3])
                 if not self.anchor_zero[i]:
                     an = self.anchor[i].astype(dtype)
-                    pos = pos + R @ an - Rj @ an  # rotate about the anchor
+                    pos = pos + _rot(R, an) - _rot(Rj, an)  # rotate about the anchor
                 R = Rj
             Rs.append(R)
             ps.append(pos)
@@ -447,7 +447,9 @@ class Robot:
         local = self.sphere_local.astype(Rs[0].dtype)
         out, start = [], 0
         for link, n in _runs(self.sphere_link):  # spheres come grouped by link
-            out.append(ps[link] + local[start : start + n] @ Rs[link].T)
+            p = local[start : start + n]  # (n, 3) in the link frame
+            R = Rs[link]
+            out.append(ps[link] + p[:, :1] * R[:, 0] + p[:, 1:2] * R[:, 1] + p[:, 2:] * R[:, 2])
             start += n
         c = jnp.concatenate(out) if out else jnp.zeros((0, 3), local.dtype)
         return jnp.concatenate([c, self.sphere_radius[:, None].astype(c.dtype)], axis=1)
@@ -473,6 +475,17 @@ class Robot:
         d = jnp.einsum("ps,...sk->...pk", jnp.asarray(diff, dt), spheres[..., :3])
         r = jnp.einsum("ps,...s->...p", jnp.asarray(both, dt), spheres[..., 3])
         return jnp.sqrt(jnp.sum(d**2, -1) + 1e-12) - r
+
+
+def _rot(R, v):
+    """R (3, 3) times v (3,) as a sum of scaled columns: elementwise under vmap (XLA:CPU
+    runs batched tiny dot products one matrix at a time)."""
+    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
+
+
+def _rotm(R, M):
+    """R @ M for 3x3 matrices, column by column with ``_rot``."""
+    return jnp.stack([_rot(R, M[:, k]) for k in range(3)], axis=1)
 
 
 def _runs(seq):
