@@ -90,8 +90,12 @@ def run(starts: int = 32, out: str | None = None):
     # the authors' released setting: 8 parallel trajectories
     _, _, _, c8, r8, res8 = _step(8, iters=50)
     rows.append(
-        dict(impl="plan: 8 starts, 50 iterations", compile_s=c8, run_ms=r8 * 1e3,
-             status=res8.status_name)
+        dict(
+            impl="plan: 8 starts, 50 iterations",
+            compile_s=c8,
+            run_ms=r8 * 1e3,
+            status=res8.status_name,
+        )
     )
     for row in rows:
         row["vs_batched"] = row["run_ms"] / rows[0]["run_ms"]

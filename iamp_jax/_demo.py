@@ -8,7 +8,10 @@ Five stages, each reporting its compile and run time separately:
    Monte Carlo.
 5. The intention predictor, trained on the synthetic 1x4 table task and evaluated on a
    held-out subject (hand MHD at 1 s, next-action probability, latency).
-The planner and the simulator join the demo with their issues.
+6. The planner: at several moments of a held-out demonstration, the prediction becomes
+   human sphere Gaussians (eqs. 8-9) and the iiwa14 plans a sweep across its side of the
+   table (start and goal by IK) with delta = 0.95; the straight line is checked too.
+The MDP task planner and the simulator join the demo with their issues.
 """
 
 from __future__ import annotations
@@ -44,12 +47,70 @@ def _windows(rng, n, T=15, J=10):
     return (start + (goal - start) * s + rng.normal(0, 0.005, (n, T, 3 * J))).astype(np.float32)
 
 
+def _plan_stage(pred, test, quick: bool) -> dict:
+    """Plan around predicted human motion at several moments of a held-out demo."""
+    from . import planner, robot
+    from .kernels import cov_factors
+    from .task import progress_states
+
+    arm = robot.iiwa14()
+    ends = robot.ik(
+        arm, np.array([[0.3, 0.4, 0.2], [0.3, -0.4, 0.2]]), q_init=[0, 0.9, 0, -1.4, 0, 0.8, 0]
+    )
+    if not bool(np.all(ends.success)):
+        raise RuntimeError("IK failed for the demo's start and goal.")
+    T, delta = 16, 0.95
+    times = np.linspace(0.0, 2.0, T)
+    cfg = planner.PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
+    table = np.eye(4)
+    table[:3, 3] = [0.45, 0.0, -0.01]
+    fn = jax.jit(planner.plan, static_argnames="config")
+    d = test[0]
+    n_p, n_f = pred.config_.features.n_p, pred.config_.features.n_f
+    prog = progress_states(d.labels, test.n_actions)
+    moments = range(2 * n_p, d.n_frames - n_f, 25)
+    moments = list(moments)[: 3 if quick else 8]
+    runs, ok, worst, line_worst, compile_s = [], 0, 0.0, 0.0, 0.0
+    for k, s in enumerate(moments):
+        w = slice(s - n_p + 1, s + 1)
+        hp = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
+        hs = planner.human_spheres(hp, test.skeleton, times)
+        prob = planner.PlanningProblem.create(
+            arm, ends.q[0], ends.q[1], times=times, human=hs, delta=delta,
+            boxes=[(table, [0.9, 0.9, 0.01])], seed=k,
+        )  # fmt: skip
+        t0 = time.perf_counter()
+        res = jax.block_until_ready(fn(prob, config=cfg))
+        dt = time.perf_counter() - t0
+        if k == 0:
+            t1 = time.perf_counter()
+            res = jax.block_until_ready(fn(prob, config=cfg))
+            compile_s = dt - (time.perf_counter() - t1)
+        else:
+            runs.append(dt)
+        ok += res.ok
+        if res.ok:
+            worst = max(worst, float(res.max_bound))
+        line = planner.initial_trajectories(prob, cfg)[0]
+        f = cov_factors(prob.human.full_covs())
+        line_worst = max(line_worst, float(planner.verify(line, prob, cfg, f)["max_bound"]))
+    return dict(
+        steps=len(moments),
+        ok=int(ok),
+        delta=delta,
+        max_bound=worst,
+        line_bound=line_worst,
+        compile_s=max(compile_s, 0.0),
+        run_ms=1e3 * float(np.median(runs)) if runs else float("nan"),
+    )
+
+
 def run_demo(quick: bool = False, seed: int = 0) -> dict:
     rng = np.random.default_rng(seed)
     n = 50 if quick else 200
     pairs = 2**12 if quick else 2**18
     results: dict = {}
-    stages = tqdm(total=5, desc="iamp demo", unit="stage")
+    stages = tqdm(total=6, desc="iamp demo", unit="stage")
 
     X = _windows(rng, n)
     D, c, r = _timed(jax.jit(kernels.dtw_matrix), X, X)
@@ -127,6 +188,8 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
     ev = evaluate(pred, test, step=3)
     results["predictor"] = dict(train_s=train_s, order=db.meta["order"], **ev)
     stages.update()
+    results["planner"] = _plan_stage(pred, test, quick)
+    stages.update()
     stages.close()
 
     print(f"\niamp-jax kernel tour ({jax.devices()[0].platform}, float32)")
@@ -153,5 +216,11 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
         f"{'predictor':<18}{p['train_s']:>10.1f}{p['p50_ms']:>10.2f}  1x4 {p['order']}, held-out "
         f"subject: hand MHD {p['mhd_cm']:.1f} cm (paper 6.7), true next action p = "
         f"{p['next_true_p']:.2f}, p99 {p['p99_ms']:.2f} ms (train s / p50 ms)"
+    )
+    pl = results["planner"]
+    print(
+        f"{'plan':<18}{pl['compile_s']:>10.2f}{pl['run_ms']:>10.2f}  iiwa14 around the predicted "
+        f"person: {pl['ok']}/{pl['steps']} steps ok (else hold), max bound "
+        f"{pl['max_bound']:.3g} <= {1 - pl['delta']:.2f}; straight line {pl['line_bound']:.3g}"
     )
     return results

@@ -41,7 +41,7 @@ def _pose_error(robot, q, pos, rot, use_rot):
     return jnp.concatenate([e_p, jnp.where(use_rot, e_r, 0.0)])
 
 
-def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping):
+def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping, tol):
     lo, hi = robot.q_limits[:, 0], robot.q_limits[:, 1]
     lo_f, hi_f = jnp.maximum(lo, -2 * jnp.pi), jnp.minimum(hi, 2 * jnp.pi)
 
@@ -59,7 +59,10 @@ def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping):
     e = jax.vmap(err)(q)
     ep = jnp.linalg.norm(e[:, :3], axis=1)
     er = jnp.linalg.norm(e[:, 3:], axis=1) * 2.0
-    best = jnp.argmin(ep + 0.1 * er)
+    # among seeds within the position tolerance prefer the one nearest seed 0 (q_init)
+    near = jnp.sum((q - seeds[0]) ** 2, axis=1)
+    score = jnp.where(ep <= tol, near, jnp.inf)
+    best = jnp.where(jnp.any(ep <= tol), jnp.argmin(score), jnp.argmin(ep + 0.1 * er))
     return q[best], ep[best], er[best]
 
 
@@ -71,6 +74,7 @@ def ik(
     n_seeds: int = 16,
     iters: int = 60,
     seed: int = 0,
+    q_init=None,
     damping: float = 0.02,
     tol_position: float = 1e-3,
     tol_rotation: float = 1e-2,
@@ -81,8 +85,10 @@ def ik(
       robot: the arm.
       position: (3,) or (N, 3) target flange positions in the world, m.
       rotation: optional (3, 3) or (N, 3, 3) target flange orientations.
-      n_seeds: random seeds per target (uniform inside the limits; seed 0 is q = 0
-        clipped to the limits).
+      n_seeds: seeds per target: ``q_init`` (default q = 0, clipped to the limits) and
+        uniform random ones inside the limits.
+      q_init: (dof,) preferred configuration: of the seeds that reach the target, the one
+        ending nearest to it is returned.
       iters: damped least-squares steps.
       damping: lambda, m.
       tol_position, tol_rotation: success tolerances (m, rad).
@@ -111,13 +117,18 @@ def ik(
     lo, hi = robot.q_limits[:, 0], robot.q_limits[:, 1]
     lo_f, hi_f = jnp.maximum(lo, -jnp.pi), jnp.minimum(hi, jnp.pi)
     u = jax.random.uniform(jax.random.PRNGKey(seed), (n_seeds, robot.dof), pos.dtype)
-    seeds = (lo_f + u * (hi_f - lo_f)).at[0].set(jnp.clip(0.0, lo, hi))
-    q, ep, er = _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping)
+    q0 = jnp.zeros(robot.dof) if q_init is None else jnp.asarray(q_init, pos.dtype)
+    if q0.shape != (robot.dof,):
+        raise ValueError(f"q_init must have shape ({robot.dof},), got {q0.shape}.")
+    seeds = (lo_f + u * (hi_f - lo_f)).at[0].set(jnp.clip(q0, lo, hi))
+    q, ep, er = _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping, tol_position)
     ok = (ep <= tol_position) & ((er <= tol_rotation) | (not use_rot))
     res = IKResult(q, ep, jnp.where(use_rot, er, 0.0), ok)
     return jax.tree_util.tree_map(lambda x: x[0], res) if single else res
 
 
 @functools.partial(jax.jit, static_argnames=("use_rot", "iters"))
-def _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping):
-    return jax.vmap(lambda p, R: _solve_one(robot, p, R, use_rot, seeds, iters, damping))(pos, rot)
+def _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping, tol):
+    return jax.vmap(lambda p, R: _solve_one(robot, p, R, use_rot, seeds, iters, damping, tol))(
+        pos, rot
+    )
