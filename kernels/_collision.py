@@ -31,7 +31,6 @@ The Mahalanobis term needs no inverse: ``S^-1 (x - mu) = -lambda v``, so
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -237,9 +236,10 @@ def log_bound_pairs(mu, factors: CovFactors, center, radius, *, iters: int = NEW
 
 
 def _log_bound_fn(iters, center, mu, f, radius):
-    @functools.partial(jax.custom_vjp, nondiff_argnums=(0,))
-    def fn(iters, center, mu):
+    def primal(iters, center, mu):
         return _log_bound_env_fwd(iters, center, mu, f, radius)[0]
+
+    fn = jax.custom_vjp(primal, nondiff_argnums=(0,))
 
     def fwd(iters, center, mu):
         return _log_bound_env_fwd(iters, center, mu, f, radius)

@@ -241,3 +241,30 @@ def test_nan_input_error():
         kernels.sphere_collision_bound([0.3, 0, 0], np.full(3, np.nan), [0, 0, 0], 0.1)
     with pytest.raises(ValueError, match="mu contains NaN"):
         kernels.sphere_x_max([np.nan, 0, 0], np.eye(3), [0, 0, 0], 0.1)
+
+
+def test_log_bound_pairs_value_and_envelope_gradient(x64):
+    from iamp_jax.kernels._collision import _log_bound, _x_max_and_maha
+
+    rng = np.random.default_rng(7)
+    mu = jnp.asarray(rng.normal(size=(40, 3)) * 0.3)
+    A = rng.normal(size=(40, 3, 3)) * 0.1
+    cov = jnp.asarray(A @ A.transpose(0, 2, 1) + 0.01 * np.eye(3))
+    f = kernels.cov_factors(cov)
+    o = jnp.asarray(rng.normal(size=(40, 3)) * 0.3)
+    r = jnp.full(40, 0.1)
+    lb = kernels.log_bound_pairs(mu, f, o, r, iters=30)
+    ref = jax.vmap(lambda m, c, oo, rr: kernels.sphere_collision_bound(m, c, oo, rr, iters=30))(
+        mu, cov, o, r
+    )
+    below = np.asarray(ref) < 1
+    np.testing.assert_allclose(np.exp(np.asarray(lb))[below], np.asarray(ref)[below], rtol=1e-9)
+
+    def autodiff(o):
+        _, maha = _x_max_and_maha(mu, f, o, r, 30)
+        return _log_bound(maha, f, r).sum()
+
+    g = jax.grad(lambda o: kernels.log_bound_pairs(mu, f, o, r, iters=30).sum())(o)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(jax.grad(autodiff)(o)), atol=1e-8)
+    gm = jax.grad(lambda m: kernels.log_bound_pairs(m, f, o, r, iters=30).sum())(mu)
+    np.testing.assert_allclose(np.asarray(gm), -np.asarray(g), atol=1e-12)
