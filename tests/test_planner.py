@@ -204,3 +204,31 @@ def test_infeasible_is_reported_and_held(problem):
     ok = iamp.plan(problem, config=CFG)
     traj, delay = hold_if_infeasible(ok, problem.q_start, 0.5)
     assert float(delay) == 0.0 and np.allclose(np.asarray(traj), np.asarray(ok.trajectory))
+
+
+def test_starts_shard_over_devices():
+    """DESIGN.md 5.11 on CPU: 4 forced host devices, the starts sharded with shard_map."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import jax, numpy as np, iamp_jax as iamp\n"
+        "from iamp_jax.planner import PlannerConfig, crossing_problem\n"
+        "assert len(jax.devices()) == 4\n"
+        "cfg = PlannerConfig(n_waypoints=16, n_starts=8, n_iters=60)\n"
+        "p = crossing_problem(n_waypoints=16)\n"
+        "hlo = jax.jit(iamp.planner.plan, static_argnames='config').lower(p, config=cfg)"
+        ".as_text()\n"
+        "assert 'shard_map' in hlo or 'sharding' in hlo\n"
+        "r = iamp.plan(p, config=cfg)\n"
+        "assert r.status_name == 'ok' and float(r.max_bound) <= 0.05\n"
+        "assert int(r.feasible.sum()) >= 2\n"
+        "print('sharded ok', int(r.feasible.sum()))\n"
+    )
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "sharded ok" in out.stdout

@@ -14,9 +14,14 @@ status ``INVALID_INPUT`` and the start pose held, never NaNs.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
+from jax.sharding import Mesh
+from jax.sharding import PartitionSpec as P
 
 from ..kernels import cov_factors
 from ._costs import screen_merged, select_pairs, trajectory_cost, verify
@@ -77,6 +82,49 @@ def input_valid(problem: PlanningProblem):
     return finite & inside & spd & delta_ok & jnp.all(jnp.diff(problem.times) > 0)
 
 
+def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
+    """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
+    (K,) and the ``verify`` checks of each."""
+    lo, hi = prob.robot.q_limits[:, 0], prob.robot.q_limits[:, 1]
+
+    def full(x):
+        return jnp.concatenate([prob.q_start[None], x, prob.q_goal[None]])
+
+    win = config.window_slice
+    means_w = prob.human.means[:, win]
+    moving = jnp.asarray([i for i, m in enumerate(prob.robot.sphere_moving) if m], jnp.int32)
+    n_pairs = len(moving) * prob.human.radii.shape[0]
+    k = min(config.active_pairs, n_pairs)
+
+    def select(x):
+        S = jax.vmap(prob.robot.spheres)(full(x)[win])[:, moving]
+        return select_pairs(prob, screen_merged(prob, S, means_w, factors), means_w, factors, k)[1]
+
+    def cost(x, active):
+        return trajectory_cost(full(x), prob, config, active)[0]
+
+    grad = jax.vmap(jax.value_and_grad(cost))
+    opt = optax.adam(config.learning_rate)
+
+    def step(carry, i):
+        x, state, active = carry
+        active = jax.lax.cond(
+            i % config.reselect_every == 0, lambda: jax.vmap(select)(x), lambda: active
+        )
+        c, g = grad(x, active)
+        g = jnp.nan_to_num(g)
+        upd, state = opt.update(g, state, x)
+        x = jnp.clip(optax.apply_updates(x, upd), lo, hi)
+        return (x, state, active), jnp.min(c)
+
+    active0 = jax.vmap(select)(x0)
+    (x, _, _), _ = jax.lax.scan(step, (x0, opt.init(x0), active0), jnp.arange(config.n_iters))
+    trajs = jax.vmap(full)(x)
+    costs = jax.vmap(cost)(x, jax.vmap(select)(x))
+    checks = jax.vmap(lambda q: verify(q, prob, config, factors))(trajs)
+    return trajs, costs, checks
+
+
 def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> PlanResult:
     """Plan a trajectory from ``problem.q_start`` to ``problem.q_goal``.
 
@@ -116,44 +164,21 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
         ),
     )
     factors = cov_factors(prob.human.full_covs()[:, config.window_slice])
-    init = initial_trajectories(prob, config)
-    x0 = init[:, 1:-1]  # decision variables: interior waypoints
-
-    def full(x):
-        return jnp.concatenate([prob.q_start[None], x, prob.q_goal[None]])
-
-    win = config.window_slice
-    means_w = prob.human.means[:, win]
-    moving = jnp.asarray([i for i, m in enumerate(prob.robot.sphere_moving) if m], jnp.int32)
-    n_pairs = len(moving) * prob.human.radii.shape[0]
-    k = min(config.active_pairs, n_pairs)
-
-    def select(x):
-        S = jax.vmap(prob.robot.spheres)(full(x)[win])[:, moving]
-        return select_pairs(prob, screen_merged(prob, S, means_w, factors), means_w, factors, k)[1]
-
-    def cost(x, active):
-        return trajectory_cost(full(x), prob, config, active)[0]
-
-    grad = jax.vmap(jax.value_and_grad(cost))
-    opt = optax.adam(config.learning_rate)
-
-    def step(carry, i):
-        x, state, active = carry
-        active = jax.lax.cond(
-            i % config.reselect_every == 0, lambda: jax.vmap(select)(x), lambda: active
+    x0 = initial_trajectories(prob, config)[:, 1:-1]  # decision variables: interior waypoints
+    devices = jax.devices()
+    if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
+        # DESIGN.md 5.11: starts are independent, so they shard over devices with no
+        # communication until the final choice
+        mesh = Mesh(np.array(devices), ("starts",))
+        run = jax.shard_map(
+            functools.partial(_optimise, config=config),
+            mesh=mesh,
+            in_specs=(P(), P(), P("starts")),
+            out_specs=P("starts"),
         )
-        c, g = grad(x, active)
-        g = jnp.nan_to_num(g)
-        upd, state = opt.update(g, state, x)
-        x = jnp.clip(optax.apply_updates(x, upd), lo, hi)
-        return (x, state, active), jnp.min(c)
-
-    active0 = jax.vmap(select)(x0)
-    (x, _, _), _ = jax.lax.scan(step, (x0, opt.init(x0), active0), jnp.arange(config.n_iters))
-    trajs = jax.vmap(full)(x)
-    costs = jax.vmap(cost)(x, jax.vmap(select)(x))
-    checks = jax.vmap(lambda q: verify(q, prob, config, factors))(trajs)
+    else:
+        run = functools.partial(_optimise, config=config)
+    trajs, costs, checks = run(prob, factors, x0)
     feasible = checks["feasible"] & valid
     score = jnp.where(feasible, costs, jnp.inf)
     best = jnp.where(jnp.any(feasible), jnp.argmin(score), jnp.argmin(checks["violation"]))

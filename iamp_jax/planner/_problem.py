@@ -88,6 +88,10 @@ class PlannerConfig:
     """Newton iterations in the optimised bound (a valid, slightly larger bound)."""
     verify_iters: int = 8
     """Newton iterations in the feasibility check."""
+    shard_starts: bool = True
+    """With several devices (and n_starts divisible by their number) the starts are
+    sharded over them with ``jax.shard_map`` (DESIGN.md 5.11). On a CPU host, expose the
+    cores as devices with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``."""
 
     def __post_init__(self):
         if self.n_waypoints < 3:
