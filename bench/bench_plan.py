@@ -5,6 +5,8 @@ hypotheses and about 20 human spheres: at most 50 ms on 2 cores (the paper's ste
 500 ms), at least 8x the throughput of the same code looping over starts in Python, and a
 compile time of at most 15 s. Also: the Theorem 2 success rate against n_starts, plotted to
 bench/results/theorem2.png.
+The sharded row runs the same step in a subprocess with the 2 cores exposed as 2 host
+devices (``XLA_FLAGS=--xla_force_host_platform_device_count=2``).
 Run: python bench/bench_plan.py [--starts 32] [--json FILE]
 """
 
@@ -66,6 +68,45 @@ def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
     return p, rate, pred
 
 
+_SHARDED = """
+import time, jax, numpy as np, iamp_jax as iamp
+from iamp_jax.planner import PlannerConfig, crossing_problem
+cfg = PlannerConfig(n_waypoints=24, n_starts={starts}, n_iters=100)
+p = crossing_problem(n_waypoints=24, n_actions=4, n_spheres=22)
+t = time.perf_counter(); jax.block_until_ready(iamp.plan(p, config=cfg))
+first = time.perf_counter() - t
+ts = []
+for _ in range(5):
+    t = time.perf_counter(); r = jax.block_until_ready(iamp.plan(p, config=cfg))
+    ts.append(time.perf_counter() - t)
+run = float(np.median(ts))
+print("RESULT", len(jax.devices()), first - run, run, r.status_name)
+"""
+
+
+def _sharded(starts: int, devices: int):
+    """The same step with the starts sharded over ``devices`` forced host devices."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+    out = subprocess.run(
+        [sys.executable, "-c", _SHARDED.format(starts=starts)],
+        env=env, capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    line = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT")]
+    if not line:
+        return dict(impl=f"plan sharded over {devices} devices", error=out.stderr[-300:])
+    _, n, c, r, status = line[0].split()
+    return dict(
+        impl=f"plan: {starts} starts shard_map over {n} host devices",
+        compile_s=float(c),
+        run_ms=float(r) * 1e3,
+        status=status,
+    )
+
+
 def run(starts: int = 32, out: str | None = None):
     cfg, prob, fn, compile_s, run_s, res = _step(starts)
     rows = [
@@ -97,8 +138,10 @@ def run(starts: int = 32, out: str | None = None):
             status=res8.status_name,
         )
     )
+    rows.append(_sharded(starts, 2))
     for row in rows:
-        row["vs_batched"] = row["run_ms"] / rows[0]["run_ms"]
+        if "run_ms" in row:
+            row["vs_batched"] = row["run_ms"] / rows[0]["run_ms"]
     p, rate, pred = theorem2()
     rows.append(
         dict(
