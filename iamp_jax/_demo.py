@@ -50,7 +50,6 @@ def _windows(rng, n, T=15, J=10):
 def _plan_stage(pred, test, quick: bool) -> dict:
     """Plan around predicted human motion at several moments of a held-out demo."""
     from . import planner, robot
-    from .kernels import cov_factors
     from .task import progress_states
 
     arm = robot.iiwa14()
@@ -92,8 +91,7 @@ def _plan_stage(pred, test, quick: bool) -> dict:
         if res.ok:
             worst = max(worst, float(res.max_bound))
         line = planner.initial_trajectories(prob, cfg)[0]
-        f = cov_factors(prob.human.full_covs())
-        line_worst = max(line_worst, float(planner.verify(line, prob, cfg, f)["max_bound"]))
+        line_worst = max(line_worst, float(planner.verify(line, prob, cfg)["max_bound"]))
     return dict(
         steps=len(moments),
         ok=int(ok),

@@ -46,8 +46,7 @@ def _moving_spheres(robot, traj):
 
 def test_straight_line_infeasible_plan_feasible(problem, result):
     line = initial_trajectories(problem, CFG)[0]
-    f = iamp.kernels.cov_factors(problem.human.full_covs())
-    check = verify(line, problem, CFG, f)
+    check = verify(line, problem, CFG)
     assert not bool(check["feasible"]) and float(check["max_bound"]) > 0.05
     assert result.status_name == "ok" and int(result.status) == OK
     assert float(result.max_bound) <= 1 - 0.95
@@ -232,3 +231,38 @@ def test_starts_shard_over_devices():
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "sharded ok" in out.stdout
+
+
+def test_window_sphere_obstacles_and_warm_start():
+    """The dynamic cost covers only config.window; static spheres are avoided; warm starts
+    seed start 1."""
+    r = iamp.robot.iiwa14()
+    cfg = PlannerConfig(n_waypoints=T, n_starts=4, n_iters=60, window=(0, 4))
+    base = crossing_problem(n_waypoints=T)
+    # the forearm blocks the middle of the line, outside the window [0, 4): no constraint
+    res = iamp.plan(base, config=cfg)
+    assert res.status_name == "ok"
+    assert np.all(np.asarray(res.bound)[4:] == 0.0)
+    # a static sphere where the forearm was must be avoided over the whole trajectory
+    line = initial_trajectories(base, cfg)[0]
+    mid = _moving_spheres(r, line[T // 2][None])[0, -3]
+    p = PlanningProblem.create(
+        r, base.q_start, base.q_goal, n_waypoints=T, duration=3.0,
+        obstacle_spheres=[[*mid[:3], 0.08]], warm=np.asarray(res.trajectory),
+    )  # fmt: skip
+    check = verify(line, p, cfg)
+    assert float(check["clearance"]) < 0
+    out = iamp.plan(p, config=cfg)
+    assert out.status_name == "ok" and float(out.clearance) >= 0
+    np.testing.assert_allclose(
+        np.asarray(initial_trajectories(p, cfg)[1]), np.asarray(res.trajectory), atol=1e-6
+    )
+
+
+def test_fetch_arm_plans_too():
+    f = iamp.robot.fetch_arm()
+    q0 = np.array([-0.8, 0.3, 0.0, 1.2, 0.0, 0.5, 0.0])
+    qg = np.array([0.8, 0.3, 0.0, 1.2, 0.0, 0.5, 0.0])
+    p = PlanningProblem.create(f, q0, qg, n_waypoints=T, duration=3.0)
+    res = iamp.plan(p, config=CFG)
+    assert res.status_name == "ok" and float(res.self_clearance) >= 0

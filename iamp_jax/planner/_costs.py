@@ -22,7 +22,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ..kernels import CovFactors, log_bound_pairs
+from ..kernels import CovFactors, cov_factors, log_bound_pairs
 from ..kernels._collision import _LOG_2PI
 from ._problem import PlannerConfig, PlanningProblem
 
@@ -210,18 +210,22 @@ def trajectory_cost(q, problem: PlanningProblem, config: PlannerConfig, active):
     return sum(terms.values()), terms
 
 
-def verify(q, problem: PlanningProblem, config: PlannerConfig, factors: CovFactors):
+def verify(q, problem: PlanningProblem, config: PlannerConfig, factors: CovFactors | None = None):
     """Feasibility measures of one trajectory q (T, dof), with the rigorous bound.
 
     Per waypoint the bound is the exact eq. 7 mixture bound over the ``active_pairs``
     pairs that screen highest, and the screened (larger) bound of the next pair for all the
     others, so it is never below the exact maximum over all pairs.
 
+    ``factors`` are ``cov_factors`` of the window's human covariances (computed when None).
+
     Returns:
       dict: ``limits_ok`` (), ``clearance`` (), ``self_clearance`` (), ``bound`` (T,),
       ``max_bound`` (), ``violation`` () (0 when feasible), ``feasible`` ().
     """
     rob = problem.robot
+    if factors is None:
+        factors = cov_factors(problem.human.full_covs()[:, config.window_slice])
     v, a = derivatives(q, problem.times, problem.qd_start)
     ex_q = jnp.maximum(jnp.max(q - rob.q_limits[:, 1]), jnp.max(rob.q_limits[:, 0] - q))  # rad
     ex_v = jnp.max(jnp.abs(v) / rob.v_limits) - 1.0
