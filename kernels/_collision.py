@@ -153,8 +153,9 @@ def _tikhonov(m, f: CovFactors, radius, iters: int):
     return v, lam
 
 
-def _x_max_and_maha(mu, f: CovFactors, center, radius, iters: int):
-    """x_max (..., 3) and its Mahalanobis distance (...,) to mu; mu, center (..., 3)."""
+def _solve(mu, f: CovFactors, center, radius, iters: int):
+    """``(inside, v, lambda, maha)`` for mu, center (..., 3): the Tikhonov solution
+    ``v = x_max - center`` (3-tuple), its multiplier and the Mahalanobis distance."""
     m = tuple(mu[..., i] - center[..., i] for i in range(3))
     inside = _dot3(m, m) <= radius * radius
     # Double-where: feed the outside solver a harmless offset where mu is inside the ball,
@@ -166,8 +167,14 @@ def _x_max_and_maha(mu, f: CovFactors, center, radius, iters: int):
     )
     v, lam = _tikhonov(m_out, f, radius, iters)
     maha = jnp.where(inside, 0.0, lam * _dot3(v, tuple(a - b for a, b in zip(m_out, v))))
+    return inside, v, lam, jnp.maximum(maha, 0.0)
+
+
+def _x_max_and_maha(mu, f: CovFactors, center, radius, iters: int):
+    """x_max (..., 3) and its Mahalanobis distance (...,) to mu; mu, center (..., 3)."""
+    inside, v, _, maha = _solve(mu, f, center, radius, iters)
     x = jnp.where(inside[..., None], mu, center + jnp.stack(v, axis=-1))
-    return x, jnp.maximum(maha, 0.0)
+    return x, maha
 
 
 def _log_bound(maha, f: CovFactors, radius):
@@ -192,17 +199,9 @@ def _prepare(mu, cov, center, radius):
 
 
 def _log_bound_env_fwd(iters, center, mu, f, radius):
-    m = tuple(mu[..., i] - center[..., i] for i in range(3))
-    inside = _dot3(m, m) <= radius * radius
-    m_out = (
-        jnp.where(inside, 2.0 * radius, m[0]),
-        jnp.where(inside, 0.0, m[1]),
-        jnp.where(inside, 0.0, m[2]),
-    )
-    v, lam = _tikhonov(m_out, f, radius, iters)
-    maha = jnp.where(inside, 0.0, lam * _dot3(v, tuple(a - b for a, b in zip(m_out, v))))
+    inside, v, lam, maha = _solve(mu, f, center, radius, iters)
     g = jnp.where(inside[..., None], 0.0, lam[..., None] * jnp.stack(v, axis=-1))
-    return _log_bound(jnp.maximum(maha, 0.0), f, radius), g
+    return _log_bound(maha, f, radius), g
 
 
 def log_bound_pairs(mu, factors: CovFactors, center, radius, *, iters: int = NEWTON_ITERS):

@@ -253,18 +253,18 @@ def test_log_bound_pairs_value_and_envelope_gradient(x64):
     f = kernels.cov_factors(cov)
     o = jnp.asarray(rng.normal(size=(40, 3)) * 0.3)
     r = jnp.full(40, 0.1)
-    lb = kernels.log_bound_pairs(mu, f, o, r, iters=30)
-    ref = jax.vmap(lambda m, c, oo, rr: kernels.sphere_collision_bound(m, c, oo, rr, iters=30))(
+    lb = kernels.log_bound_pairs(mu, f, o, r, iters=12)
+    ref = jax.vmap(lambda m, c, oo, rr: kernels.sphere_collision_bound(m, c, oo, rr, iters=12))(
         mu, cov, o, r
     )
     below = np.asarray(ref) < 1
     np.testing.assert_allclose(np.exp(np.asarray(lb))[below], np.asarray(ref)[below], rtol=1e-9)
 
     def autodiff(o):
-        _, maha = _x_max_and_maha(mu, f, o, r, 30)
+        _, maha = _x_max_and_maha(mu, f, o, r, 12)
         return _log_bound(maha, f, r).sum()
 
-    g = jax.grad(lambda o: kernels.log_bound_pairs(mu, f, o, r, iters=30).sum())(o)
+    g = jax.grad(lambda o: kernels.log_bound_pairs(mu, f, o, r, iters=12).sum())(o)
     np.testing.assert_allclose(np.asarray(g), np.asarray(jax.grad(autodiff)(o)), atol=1e-8)
-    gm = jax.grad(lambda m: kernels.log_bound_pairs(m, f, o, r, iters=30).sum())(mu)
+    gm = jax.grad(lambda m: kernels.log_bound_pairs(m, f, o, r, iters=12).sum())(mu)
     np.testing.assert_allclose(np.asarray(gm), -np.asarray(g), atol=1e-12)
