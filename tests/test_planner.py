@@ -175,12 +175,16 @@ def test_bad_input_errors(problem):
         dict(delta=1.5),
         dict(q_goal=np.full(7, 3.1)),
         dict(covs=-1.0),
+        dict(weights=3.0),
     ],
-    ids=["nan-start", "delta", "goal-outside-limits", "non-spd"],
+    ids=["nan-start", "delta", "goal-outside-limits", "non-spd", "weights"],
 )
 def test_bad_traced_input_gives_status_not_nans(problem, change):
     if "covs" in change:
         h = dataclasses.replace(problem.human, covs=problem.human.covs * change["covs"])
+        p = problem.replace(human=h)
+    elif "weights" in change:
+        h = dataclasses.replace(problem.human, weights=problem.human.weights * change["weights"])
         p = problem.replace(human=h)
     else:
         p = problem.replace(**change)

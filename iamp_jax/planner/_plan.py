@@ -79,7 +79,9 @@ def input_valid(problem: PlanningProblem):
     f = cov_factors(h.full_covs())
     spd = jnp.all((f.s[0] > 0) & (f.tr_adj > 0) & (f.det > 0) & (f.adj[5] > 0))
     delta_ok = (problem.delta > 0) & (problem.delta < 1)
-    return finite & inside & spd & delta_ok & jnp.all(jnp.diff(problem.times) > 0)
+    weights_ok = jnp.all(h.weights >= 0) & (jnp.sum(h.weights) <= 1 + 1e-4)
+    times_ok = jnp.all(jnp.diff(problem.times) > 0)
+    return finite & inside & spd & delta_ok & weights_ok & times_ok
 
 
 def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
