@@ -67,8 +67,11 @@ def _plan_stage(pred, test, quick: bool) -> dict:
     d = test[0]
     n_p, n_f = pred.config_.features.n_p, pred.config_.features.n_f
     prog = progress_states(d.labels, test.n_actions)
-    moments = range(2 * n_p, d.n_frames - n_f, 25)
-    moments = list(moments)[: 3 if quick else 8]
+    # moments whose window has every joint tracked at least once (a dropout that covers
+    # the whole window is refused by the predictor: a control loop would hold instead)
+    moments = [
+        s for s in range(2 * n_p, d.n_frames - n_f, 25) if d.valid[s - n_p + 1 : s + 1].any(0).all()
+    ][: 3 if quick else 8]
     runs, ok, worst, line_worst, compile_s = [], 0, 0.0, 0.0, 0.0
     for k, s in enumerate(moments):
         w = slice(s - n_p + 1, s + 1)
