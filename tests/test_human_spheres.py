@@ -55,3 +55,10 @@ def test_wrong_skeleton_is_refused():
 
     with pytest.raises(ValueError, match="skeleton"):
         human_spheres(_prediction(), FULL_BODY_21, np.array([0.1]))
+
+
+def test_bad_times_are_refused():
+    with pytest.raises(ValueError, match="times must be a finite"):
+        human_spheres(_prediction(), KINECT_UPPER_10, np.array([0.1, np.nan]))
+    with pytest.raises(ValueError, match="times must be a finite"):
+        human_spheres(_prediction(), KINECT_UPPER_10, np.zeros((2, 2)))

@@ -105,3 +105,10 @@ def test_self_distances_match_brute_force():
     # adjacent links are never checked, and home is collision-free by construction
     assert all(r.sphere_link[i] != r.sphere_link[j] for i, j in r.self_pairs)
     assert float(r.self_distances(r.spheres(jnp.zeros(7))).min()) > 0
+
+
+def test_bad_geometry_is_refused():
+    with pytest.raises(ValueError, match="radius > 0"):
+        chain_cover(np.zeros(3), np.ones(3), 0.0)
+    with pytest.raises(ValueError, match="unsupported geometry"):
+        Shape("plane", (1.0,), np.eye(4), name="floor").surface(10)

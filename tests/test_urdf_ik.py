@@ -95,3 +95,9 @@ def test_ik_flags_unreachable_targets():
     assert float(res.position_error.min()) > 0.1
     with pytest.raises(ValueError, match="finite"):
         robot.ik(r, jnp.array([jnp.nan, 0, 0]))
+
+
+def test_ik_rejects_bad_rotation_shape():
+    r = robot.iiwa14()
+    with pytest.raises(ValueError, match="rotation must be"):
+        robot.ik(r, jnp.array([0.5, 0.1, 0.6]), jnp.eye(4))

@@ -84,6 +84,19 @@ def _moving(problem: PlanningProblem):
     return jnp.asarray([i for i, m in enumerate(problem.robot.sphere_moving) if m], jnp.int32)
 
 
+def _screen_terms(problem: PlanningProblem, spheres_w, factors: CovFactors):
+    """Shared pieces of the screens: ``c`` (A, Tw, H) = log p(c) + log N_max (+inf for
+    singular S), ``half_inv`` (A, Tw, H) = 1 / (2 ||S||_F), the summed radii r (Tw, R, H)
+    and ``log V + log A`` (Tw, R, H)."""
+    h = problem.human
+    logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
+    c = logw - 1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(factors.det, 1e-30))
+    c = jnp.where(factors.det > 0, c, jnp.inf)
+    r = spheres_w[:, :, 3:4] + h.radii
+    log_vol = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(r) + jnp.log(float(h.weights.shape[0]))
+    return c, 0.5 / factors.fro, r, log_vol
+
+
 def screen_pairs(problem: PlanningProblem, spheres_w, means_w, factors: CovFactors):
     """Cheap rigorous log mixture bound (Tw, R, H) for every robot-human sphere pair.
 
@@ -95,14 +108,7 @@ def screen_pairs(problem: PlanningProblem, spheres_w, means_w, factors: CovFacto
 
     spheres_w (Tw, R, 4); means_w (A, Tw, H, 3); factors entries (A, Tw, H).
     """
-    h = problem.human
-    A = h.weights.shape[0]
-    logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
-    c = logw - 1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(factors.det, 1e-30))  # (A, Tw, H)
-    c = jnp.where(factors.det > 0, c, jnp.inf)
-    half_inv = 0.5 / factors.fro
-    r = spheres_w[:, :, 3:4] + h.radii  # (Tw, R, H)
-    log_vol = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(r) + jnp.log(float(A))
+    c, half_inv, r, log_vol = _screen_terms(problem, spheres_w, factors)
     o = spheres_w[None, :, :, None, :3]  # (1, Tw, R, 1, 3)
     dist = jnp.sqrt(jnp.sum((means_w[:, :, None] - o) ** 2, -1) + 1e-12)  # (A, Tw, R, H)
     d = jnp.maximum(dist - r, 0.0)
@@ -114,16 +120,10 @@ def screen_merged(problem: PlanningProblem, spheres_w, means_w, factors: CovFact
     one ball (their mean centre, grown by their spread) with the largest constant. It is an
     upper bound of ``screen_pairs`` as well, but A times cheaper; ``verify`` does not use it.
     """
-    h = problem.human
-    A = h.weights.shape[0]
-    logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
-    c = logw - 1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(factors.det, 1e-30))
-    c = jnp.max(jnp.where(factors.det > 0, c, jnp.inf), axis=0)  # (Tw, H)
-    half_inv = jnp.min(0.5 / factors.fro, axis=0)
+    c, half_inv, r, log_vol = _screen_terms(problem, spheres_w, factors)
+    c, half_inv = jnp.max(c, axis=0), jnp.min(half_inv, axis=0)  # (Tw, H)
     centre = jnp.mean(means_w, axis=0)  # (Tw, H, 3)
     spread = jnp.max(jnp.linalg.norm(means_w - centre, axis=-1), axis=0)  # (Tw, H)
-    r = spheres_w[:, :, 3:4] + h.radii  # (Tw, R, H)
-    log_vol = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(r) + jnp.log(float(A))
     dist = jnp.sqrt(jnp.sum((centre[:, None] - spheres_w[:, :, None, :3]) ** 2, -1) + 1e-12)
     d = jnp.maximum(dist - r - spread[:, None], 0.0)
     return log_vol + c[:, None] - half_inv[:, None] * d**2

@@ -75,6 +75,9 @@ def human_spheres(prediction, skeleton, times, *, current=None) -> HumanSpheres:
             f"prediction has {mean.shape[2]} joints but skeleton {skeleton.name} has "
             f"{skeleton.n_joints}; use the skeleton the predictor was trained on."
         )
+    t_np = np.asarray(times) if not isinstance(times, jax.core.Tracer) else None
+    if t_np is not None and (t_np.ndim != 1 or not np.all(np.isfinite(t_np))):
+        raise ValueError(f"times must be a finite (T,) array of seconds, got shape {t_np.shape}.")
     n_f = mean.shape[1]
     frame_t = (jnp.arange(n_f) + 1.0) * prediction.dt
     if current is not None:

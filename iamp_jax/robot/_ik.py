@@ -110,6 +110,8 @@ def ik(
     if pos.shape[-1] != 3 or not bool(jnp.all(jnp.isfinite(pos))):
         raise ValueError(f"position must be finite (3,) or (N, 3), got shape {pos.shape}.")
     use_rot = rotation is not None
+    if use_rot and jnp.shape(rotation)[-2:] != (3, 3):
+        raise ValueError(f"rotation must be (3, 3) or (N, 3, 3), got {jnp.shape(rotation)}.")
     rot = jnp.broadcast_to(
         jnp.eye(3, dtype=pos.dtype) if rotation is None else jnp.asarray(rotation, pos.dtype),
         (pos.shape[0], 3, 3),

@@ -157,6 +157,8 @@ def chain_cover(p0, p1, radius: float, spacing_ratio: float = 1.0):
       centres (n, 3), radii (n,).
     """
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    if not radius > 0 or not spacing_ratio > 0 or p0.shape != (3,) or p1.shape != (3,):
+        raise ValueError("chain_cover needs (3,) end points, radius > 0 and spacing_ratio > 0.")
     L = float(np.linalg.norm(p1 - p0))
     n = max(1, int(np.ceil(L / (spacing_ratio * radius)))) + 1 if L > 0 else 1
     t = np.linspace(0.0, 1.0, n)
