@@ -4,7 +4,10 @@ Issue 2/5 targets: predict() p50 <= 1 ms and p99 <= 3 ms on 2 CPU cores (1x4, 4 
 M = 100, KINECT_UPPER_10, n_p = 10, n_f = 15); the paper took 20.9-169 ms on an 8-core i7.
 Prints a stage breakdown (features, IVM, SPGP, mixture), compile and training times, the
 IVM import-set sizes, and a Table I-style table (prediction time, hand MHD at 1 s) for the
-1x4, 2x2 and 2x4 arrangements, trained and tested on different subjects.
+1x4, 2x2 and 2x4 arrangements, trained and tested on different subjects, with the
+calibration of the predicted mixture: ``cov_q`` is the fraction of true future joint
+positions inside the q highest-density region (nominal q), overall, on the hands, and
+at 95 % per lead time.
 
 Run: python bench/bench_predict.py [--quick] [--json FILE]
 """
@@ -81,6 +84,11 @@ def run(quick: bool = False, out: str | None = None):
         train_s = time.perf_counter() - t0
         imports = [int(m.ivm.import_X.shape[0]) for m in pred.models_.values() if m.ivm is not None]
         res = evaluate(pred, test, step=2)
+        for name in ("calibration", "calibration_hands"):
+            for q, c in res.pop(name).items():
+                res[f"{name.replace('calibration', 'cov')}_{round(100 * q)}"] = c
+        by_lead = res.pop("calibration_by_lead")
+        res["cov_95_by_lead"] = " ".join(f"{c:.2f}" for c in by_lead[0.95])
         rows.append(
             dict(
                 arrangement=arr,

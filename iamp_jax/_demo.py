@@ -94,7 +94,7 @@ def _plan_stage(pred, test, quick: bool) -> dict:
         if res.ok:
             worst = max(worst, float(res.max_bound))
         line = planner.initial_trajectories(prob, cfg)[0]
-        line_worst = max(line_worst, float(planner.verify(line, prob, cfg)["max_bound"]))
+        line_worst = max(line_worst, float(planner.verify(line, prob, cfg).max_bound))
     return dict(
         steps=len(moments),
         ok=int(ok),

@@ -1,9 +1,18 @@
-"""Low-level pure-JAX kernels: alignment (DTW, GAK), FITC sparse GPs, Gaussian-sphere bounds.
+"""Low-level pure-JAX kernels: alignment (DTW, GAK), FITC sparse GPs, Gaussian-sphere bounds
+(eq. 11's volume bound, the eigen-aligned box and staircase bounds, and their minimum).
 
 This package is a leaf: it imports only ``jax`` and ``numpy``. It is installed as
 ``iamp_jax.kernels`` (the source folder is ``kernels/``).
 """
 
+from ._box import BoxFactors as BoxFactors
+from ._box import body_collision_bound as body_collision_bound
+from ._box import box_factors as box_factors
+from ._box import log_box_bound_pairs as log_box_bound_pairs
+from ._box import sphere_box_bound as sphere_box_bound
+from ._box import sphere_min_bound as sphere_min_bound
+from ._box import sphere_staircase_bound as sphere_staircase_bound
+from ._collision import METHODS as METHODS
 from ._collision import CovFactors as CovFactors
 from ._collision import collision_bound_matrix as collision_bound_matrix
 from ._collision import cov_factors as cov_factors
@@ -40,4 +49,12 @@ __all__ = [
     "log_bound_pairs",
     "cov_factors",
     "CovFactors",
+    "sphere_box_bound",
+    "sphere_staircase_bound",
+    "sphere_min_bound",
+    "body_collision_bound",
+    "log_box_bound_pairs",
+    "box_factors",
+    "BoxFactors",
+    "METHODS",
 ]

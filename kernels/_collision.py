@@ -50,6 +50,8 @@ __all__ = [
     "isotropic_shortcut_bound",
     "log_bound_pairs",
     "NEWTON_ITERS",
+    "METHODS",
+    "check_method",
 ]
 
 NEWTON_ITERS = 8
@@ -295,8 +297,34 @@ def sphere_collision_bound(mu, cov, center, radius, *, iters: int = NEWTON_ITERS
     return jnp.exp(jnp.minimum(_log_bound(maha, f, radius), 0.0))
 
 
-def mixture_collision_bound(weights, mus, covs, center, radius, *, iters: int = NEWTON_ITERS):
+METHODS = ("volume", "box", "min")
+"""Pair bounds accepted by ``method=``: eq. 11's volume bound, the eigen-aligned box bound
+(DESIGN.md 5.13, ``_box.py``) and their minimum (the default)."""
+
+
+def check_method(method) -> str:
+    """Raise a ValueError naming the choices unless ``method`` is one of ``METHODS``."""
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(
+            f"method must be one of 'volume' (eq. 11), 'box' (eigen-aligned box bound) or "
+            f"'min' (the smaller of the two, the default); got {method!r}."
+        )
+    return method
+
+
+def _log_method_bound(mu, cov, center, radius, method: str, iters: int):
+    """Unclipped log pair bound of ``method`` for broadcastable mu, center (..., 3)."""
+    from ._box import _log_method  # imported here: _box builds on this module
+
+    return _log_method(mu, cov, center, radius, method, iters)
+
+
+def mixture_collision_bound(
+    weights, mus, covs, center, radius, *, iters: int = NEWTON_ITERS, method: str = "min"
+):
     """Bound for a mixture of action hypotheses: ``min(1, sum_a w_a bound_a)`` (eq. 7).
+
+    Each hypothesis' bound is clipped at 1 before weighting.
 
     Args:
       weights: (A,) action probabilities p(c | F, p) (nonnegative, summing to <= 1).
@@ -305,19 +333,68 @@ def mixture_collision_bound(weights, mus, covs, center, radius, *, iters: int = 
       center: (3,) fixed sphere centre, m.
       radius: () sum of radii, m.
       iters: Newton iterations (static).
+      method: pair bound: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (the smaller
+        of the two rigorous bounds; default).
 
     Returns:
       () bound in [0, 1].
     """
+    check_method(method)
     weights = jnp.asarray(weights)
-    per = jax.vmap(lambda m_, c_: sphere_collision_bound(m_, c_, center, radius, iters=iters))(
-        mus, covs
-    )
+    if method == "volume":
+        per = jax.vmap(lambda m_, c_: sphere_collision_bound(m_, c_, center, radius, iters=iters))(
+            mus, covs
+        )
+    else:
+        mus, covs, center, radius = _prepare_raw(mus, covs, center, radius)
+        lb = _log_method_bound(mus, covs, center, radius, method, iters)
+        per = jnp.exp(jnp.minimum(lb, 0.0))
     return jnp.minimum(jnp.sum(weights.astype(per.dtype) * per), 1.0)
 
 
+def _prepare_raw(mu, cov, center, radius):
+    """As ``_prepare`` but returning the covariance itself, not its factors."""
+    mu, cov = as_float(mu, "mu"), as_float(cov, "cov")
+    center, radius = as_float(center, "center"), as_float(radius, "radius")
+    dtype = jnp.result_type(mu, center, radius)
+    mu, center, radius, cov = (a.astype(dtype) for a in (mu, center, radius, cov))
+    if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
+        raise ValueError(
+            f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
+        )
+    return mu, cov, center, radius
+
+
+def _pair_bounds(robot_spheres, means, covs, radii, method: str, iters: int):
+    """(R, A, H) pair bounds of ``method``, each clipped at 1, at one time."""
+    robot_spheres = jnp.asarray(robot_spheres)
+    means = jnp.asarray(means, robot_spheres.dtype)
+    covs = jnp.asarray(covs, robot_spheres.dtype)
+    center = robot_spheres[:, None, None, :3]  # (R, 1, 1, 3)
+    radius = robot_spheres[:, None, None, 3] + jnp.asarray(radii, means.dtype)  # (R, 1, H)
+    R, (A, H) = robot_spheres.shape[0], means.shape[:2]
+    mu = jnp.broadcast_to(means, (R, A, H, 3))
+    rb = jnp.broadcast_to(radius, (R, A, H))
+    cb = jnp.broadcast_to(center, mu.shape)
+    if method == "volume":
+        f = cov_factors(covs)  # entries (A, H)
+        fb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (R, A, H)), f)
+        _, maha = _x_max_and_maha(mu, fb, cb, rb, iters)
+        lb = _log_bound(maha, fb, rb)
+    else:
+        lb = _log_method_bound(mu, covs, cb, rb, method, iters)
+    return jnp.exp(jnp.minimum(lb, 0.0))  # (R, A, H)
+
+
 def collision_bound_matrix(
-    robot_spheres, weights, means, covs, radii, *, iters: int = NEWTON_ITERS
+    robot_spheres,
+    weights,
+    means,
+    covs,
+    radii,
+    *,
+    iters: int = NEWTON_ITERS,
+    method: str = "min",
 ):
     """Mixture bounds for every robot sphere x human sphere pair at one time.
 
@@ -328,26 +405,27 @@ def collision_bound_matrix(
       covs: (A, H, 3, 3) or (A, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
+      method: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (default).
 
     Returns:
       (R, H) bounds in [0, 1].
     """
-    robot_spheres = jnp.asarray(robot_spheres)
-    means = jnp.asarray(means, robot_spheres.dtype)
-    f = cov_factors(jnp.asarray(covs, robot_spheres.dtype))  # entries (A, H)
-    center = robot_spheres[:, None, None, :3]  # (R, 1, 1, 3)
-    radius = robot_spheres[:, None, None, 3] + jnp.asarray(radii, means.dtype)  # (R, 1, H)
-    R, (A, H) = robot_spheres.shape[0], means.shape[:2]
-    mu = jnp.broadcast_to(means, (R, A, H, 3))
-    fb = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (R, A, H)), f)
-    rb = jnp.broadcast_to(radius, (R, A, H))
-    _, maha = _x_max_and_maha(mu, fb, jnp.broadcast_to(center, mu.shape), rb, iters)
-    per = jnp.exp(jnp.minimum(_log_bound(maha, fb, rb), 0.0))  # (R, A, H)
+    check_method(method)
+    per = _pair_bounds(robot_spheres, means, covs, radii, method, iters)  # (R, A, H)
     w = jnp.asarray(weights, per.dtype)
     return jnp.minimum(jnp.einsum("a,rah->rh", w, per), 1.0)
 
 
-def max_collision_bound(robot_spheres, weights, means, covs, radii, *, iters: int = NEWTON_ITERS):
+def max_collision_bound(
+    robot_spheres,
+    weights,
+    means,
+    covs,
+    radii,
+    *,
+    iters: int = NEWTON_ITERS,
+    method: str = "min",
+):
     """Worst pair per waypoint: ``max_{j,k,l} sum_c p(c) P_c`` (eq. 7 reformulated).
 
     Args:
@@ -357,11 +435,13 @@ def max_collision_bound(robot_spheres, weights, means, covs, radii, *, iters: in
       covs: (A, T, H, 3, 3) or (A, T, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
+      method: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (default).
 
     Returns:
       ``(bound, argmax)``: bound (T,) in [0, 1]; argmax (T, 2) int, the (robot sphere,
       human sphere) indices attaining it.
     """
+    check_method(method)
     robot_spheres = jnp.asarray(robot_spheres)
     if robot_spheres.ndim != 3 or robot_spheres.shape[-1] != 4:
         raise ValueError(f"robot_spheres must have shape (T, R, 4), got {robot_spheres.shape}.")
@@ -371,7 +451,9 @@ def max_collision_bound(robot_spheres, weights, means, covs, radii, *, iters: in
     if means.ndim != 4 or means.shape[1] != T or means.shape[-1] != 3:
         raise ValueError(f"means must have shape (A, {T}, H, 3), got {means.shape}.")
     per_t = jax.vmap(
-        lambda rs, mu, cv: collision_bound_matrix(rs, weights, mu, cv, radii, iters=iters),
+        lambda rs, mu, cv: collision_bound_matrix(
+            rs, weights, mu, cv, radii, iters=iters, method=method
+        ),
         in_axes=(0, 1, 1),
     )(robot_spheres, means, covs)  # (T, R, H)
     flat = per_t.reshape(T, -1)

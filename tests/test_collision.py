@@ -166,7 +166,7 @@ def test_mixture_is_weighted_sum(rng):
     o, r = np.zeros(3), 0.12
     single = [float(kernels.sphere_collision_bound(m, c, o, r)) for m, c in zip(mus, covs)]
     np.testing.assert_allclose(
-        float(kernels.mixture_collision_bound(w, mus, covs, o, r)),
+        float(kernels.mixture_collision_bound(w, mus, covs, o, r, method="volume")),
         min(1.0, w @ single),
         rtol=1e-5,
     )

@@ -47,7 +47,7 @@ def _moving_spheres(robot, traj):
 def test_straight_line_infeasible_plan_feasible(problem, result):
     line = initial_trajectories(problem, CFG)[0]
     check = verify(line, problem, CFG)
-    assert not bool(check["feasible"]) and float(check["max_bound"]) > 0.05
+    assert not bool(check.feasible) and float(check.max_bound) > 0.05
     assert result.status_name == "ok" and int(result.status) == OK
     assert float(result.max_bound) <= 1 - 0.95
     assert float(result.clearance) >= 0 and float(result.self_clearance) >= 0
@@ -107,22 +107,21 @@ def test_clearance_grows_with_delta():
 
 
 def test_theorem2_success_grows_with_starts():
-    """P(some start succeeds) = 1 - (1 - p)^(n - 1): the straight line fails here, and the
-    random-milestone starts are optimised independently (vmap), so the first n of 16
-    starts are an n-start run."""
+    """P(some of n random starts succeeds) = 1 - (1 - p)^n (Theorem 2): the random-milestone
+    starts are optimised independently (vmap), so starts 1..n of 16 are an n-start run."""
     cfg = PlannerConfig(n_waypoints=T, n_starts=16, n_iters=30)
     F = np.array(
         [
             np.asarray(iamp.plan(crossing_problem(n_waypoints=T, seed=s), config=cfg).feasible)
             for s in range(10)
         ]
-    )
-    p = F[:, 1:].mean()
+    )[:, 1:]
+    p = F.mean()
     assert 0.1 < p < 0.95
-    rates = [F[:, :n].any(1).mean() for n in (1, 2, 4, 8, 16)]
-    assert rates[0] == 0.0 and rates[-1] >= 0.9
-    for n, rate in zip((2, 4, 8, 16), rates[1:]):
-        pred = 1 - (1 - p) ** (n - 1)
+    rates = [F[:, :n].any(1).mean() for n in (1, 2, 4, 8, 15)]
+    assert rates[-1] >= 0.9
+    for n, rate in zip((1, 2, 4, 8, 15), rates):
+        pred = 1 - (1 - p) ** n
         assert abs(rate - pred) <= 3 * np.sqrt(pred * (1 - pred) / 10) + 0.15, (n, rate, pred)
 
 
@@ -176,8 +175,22 @@ def test_bad_input_errors(problem):
         dict(q_goal=np.full(7, 3.1)),
         dict(covs=-1.0),
         dict(weights=3.0),
+        dict(radii=np.nan),
+        dict(box_half=-1.0),
+        dict(obstacle_spheres=np.array([[0.5, 0.0, 0.5, -0.1]])),
+        dict(cost=np.nan),
     ],
-    ids=["nan-start", "delta", "goal-outside-limits", "non-spd", "weights"],
+    ids=[
+        "nan-start",
+        "delta",
+        "goal-outside-limits",
+        "non-spd",
+        "weights",
+        "nan-radii",
+        "negative-box",
+        "negative-sphere",
+        "nan-cost-weight",
+    ],  # fmt: skip
 )
 def test_bad_traced_input_gives_status_not_nans(problem, change):
     if "covs" in change:
@@ -186,6 +199,18 @@ def test_bad_traced_input_gives_status_not_nans(problem, change):
     elif "weights" in change:
         h = dataclasses.replace(problem.human, weights=problem.human.weights * change["weights"])
         p = problem.replace(human=h)
+    elif "radii" in change:
+        p = problem.replace(
+            human=dataclasses.replace(problem.human, radii=problem.human.radii * np.nan)
+        )
+    elif "box_half" in change:
+        p = problem.replace(box_half=problem.box_half * change["box_half"])
+    elif "cost" in change:
+        p = problem.replace(weights=dataclasses.replace(problem.weights, static=np.nan))
+    elif "obstacle_spheres" in change:
+        p = dataclasses.replace(
+            problem, obstacle_spheres=jnp.asarray(change["obstacle_spheres"], jnp.float32)
+        )
     else:
         p = problem.replace(**change)
     res = iamp.plan(p, config=CFG)
@@ -194,19 +219,21 @@ def test_bad_traced_input_gives_status_not_nans(problem, change):
         assert not np.any(np.isnan(np.asarray(leaf)))
 
 
-def test_infeasible_is_reported_and_held(problem):
+def test_infeasible_is_reported_and_brakes(problem):
     # the forearm sits on the goal: no trajectory can end there safely
     goal_spheres = _moving_spheres(problem.robot, problem.q_goal[None])[0]
     h = static_human(goal_spheres[-3:, :3], 0.02, 0.06, T)
     p = dataclasses.replace(problem, human=h)
     res = iamp.plan(p, config=CFG)
     assert int(res.status) == INFEASIBLE and float(res.max_bound) > 0.05
-    traj, delay = hold_if_infeasible(res, problem.q_start, 0.5)
-    np.testing.assert_allclose(np.asarray(traj), np.broadcast_to(problem.q_start, (T, 7)))
-    assert float(delay) == 0.5
+    fb = hold_if_infeasible(res, p, 0.5, CFG)
+    # at rest, braking is holding the start pose, and the start is far from the person
+    np.testing.assert_allclose(np.asarray(fb.trajectory), np.broadcast_to(p.q_start, (T, 7)))
+    assert float(fb.delay) == 0.5 and bool(fb.braking) and bool(fb.safe)
     ok = iamp.plan(problem, config=CFG)
-    traj, delay = hold_if_infeasible(ok, problem.q_start, 0.5)
-    assert float(delay) == 0.0 and np.allclose(np.asarray(traj), np.asarray(ok.trajectory))
+    fb = hold_if_infeasible(ok, problem, 0.5, CFG)
+    assert float(fb.delay) == 0.0 and not bool(fb.braking) and bool(fb.safe)
+    assert np.allclose(np.asarray(fb.trajectory), np.asarray(ok.trajectory))
 
 
 def test_starts_shard_over_devices():
@@ -246,7 +273,9 @@ def test_window_sphere_obstacles_and_warm_start():
     # the forearm blocks the middle of the line, outside the window [0, 4): no constraint
     res = iamp.plan(base, config=cfg)
     assert res.status_name == "ok"
-    assert np.all(np.asarray(res.bound)[4:] == 0.0)
+    # window (0, 4) covers the intervals that start at waypoints 0-3; waypoint 4 ends one
+    assert np.all(np.asarray(res.bound)[5:] == 0.0)
+    assert np.all(np.asarray(res.bound_checks)[4 * cfg.substeps :] == 0.0)
     # a static sphere where the forearm was must be avoided over the whole trajectory
     line = initial_trajectories(base, cfg)[0]
     mid = _moving_spheres(r, line[T // 2][None])[0, -3]
@@ -255,7 +284,7 @@ def test_window_sphere_obstacles_and_warm_start():
         obstacle_spheres=[[*mid[:3], 0.08]], warm=np.asarray(res.trajectory),
     )  # fmt: skip
     check = verify(line, p, cfg)
-    assert float(check["clearance"]) < 0
+    assert float(check.clearance) < 0
     out = iamp.plan(p, config=cfg)
     assert out.status_name == "ok" and float(out.clearance) >= 0
     np.testing.assert_allclose(

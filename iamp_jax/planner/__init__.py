@@ -2,8 +2,10 @@
 
 ``plan(problem, config)`` optimises ``config.n_starts`` trajectories in one jitted program
 (paper VI.B, Theorem 2) and returns a ``PlanResult`` whose ``status`` says whether the best
-start is feasible: joint limits, static and self clearance >= 0, and the eq. 7 mixture bound
-<= 1 - delta at every waypoint of the dynamic window.
+start passes ``verify``: joint limits; static and self clearance >= 0 over the whole
+executed motion; and, by default, the union bound on P(any robot sphere touches any human
+sphere) <= 1 - delta at every instant of the dynamic window (``_verify`` states the model).
+``hold_if_infeasible`` brakes to rest, checked, when no start is feasible.
 
 Example:
   >>> import iamp_jax as iamp
@@ -15,14 +17,14 @@ Example:
   'ok'
 """
 
-from ._costs import box_sdf as box_sdf
-from ._costs import derivatives as derivatives
 from ._costs import trajectory_cost as trajectory_cost
-from ._costs import verify as verify
+from ._fallback import Fallback as Fallback
+from ._fallback import brake as brake
+from ._fallback import hold_if_infeasible as hold_if_infeasible
 from ._human import HumanSpheres as HumanSpheres
 from ._human import human_spheres as human_spheres
 from ._human import static_human as static_human
-from ._plan import hold_if_infeasible as hold_if_infeasible
+from ._montecarlo import monte_carlo_collision as monte_carlo_collision
 from ._plan import initial_trajectories as initial_trajectories
 from ._plan import plan as plan
 from ._problem import INFEASIBLE as INFEASIBLE
@@ -35,6 +37,13 @@ from ._problem import PlanningProblem as PlanningProblem
 from ._problem import PlanResult as PlanResult
 from ._problem import no_human as no_human
 from ._scenario import crossing_problem as crossing_problem
+from ._scenario import random_problem as random_problem
+from ._verify import CheckPoints as CheckPoints
+from ._verify import Verification as Verification
+from ._verify import box_sdf as box_sdf
+from ._verify import check_points as check_points
+from ._verify import derivatives as derivatives
+from ._verify import verify as verify
 
 __all__ = [
     "PlanningProblem",
@@ -46,11 +55,18 @@ __all__ = [
     "static_human",
     "no_human",
     "crossing_problem",
+    "random_problem",
+    "monte_carlo_collision",
     "plan",
     "initial_trajectories",
     "hold_if_infeasible",
+    "brake",
+    "Fallback",
     "trajectory_cost",
     "verify",
+    "Verification",
+    "check_points",
+    "CheckPoints",
     "derivatives",
     "box_sdf",
     "OK",

@@ -3,7 +3,10 @@
 A body sphere between joints a and b at interpolation u has centre
 ``c = (1 - u) z_a + u z_b``. With independent per-channel Gaussians (DESIGN.md 5.6) its
 covariance is ``(1 - u)^2 S_a + u^2 S_b``, diagonal; full (3, 3) covariances are accepted
-by every consumer. Predicted frames are resampled linearly to the planner's waypoint times.
+by every consumer. Predicted frames are resampled linearly to the planner's waypoint times
+(``HumanPrediction.at``); past the horizon the mean holds and the variance grows by the
+prediction's growth model. The spheres of each segment cover its capsule
+(``Skeleton.sphere_weights``, the chain rule of the robot capsules).
 """
 
 from __future__ import annotations
@@ -44,14 +47,6 @@ class HumanSpheres:
         return c
 
 
-def _interp_frames(x, frame_t, t):
-    """Linear interpolation of x (A, F, ...) from frame times (F,) to times (T,), clamped."""
-    i = jnp.clip(jnp.searchsorted(frame_t, t, side="right") - 1, 0, frame_t.shape[0] - 2)
-    w = jnp.clip((t - frame_t[i]) / (frame_t[i + 1] - frame_t[i]), 0.0, 1.0)
-    w = w.reshape((1, -1) + (1,) * (x.ndim - 2))
-    return (1 - w) * x[:, i] + w * x[:, i + 1]
-
-
 def human_spheres(prediction, skeleton, times, *, current=None) -> HumanSpheres:
     """Sphere Gaussians along the body segments, at the waypoint times.
 
@@ -59,13 +54,19 @@ def human_spheres(prediction, skeleton, times, *, current=None) -> HumanSpheres:
       prediction: a ``HumanPrediction`` (mean / var (A, n_f, J, 3), frame spacing ``dt``,
         frame k predicted at ``(k + 1) dt`` after now).
       skeleton: the ``Skeleton`` whose segments and radii define the body spheres.
-      times: (T,) waypoint times relative to now, s. Times past the horizon hold the last
+      times: (T,) waypoint times relative to now, s. Past the horizon ``n_f dt`` the mean
+        holds the last predicted frame and the variance grows as
+        ``var_{n_f} + D(t - n_f dt)`` (the prediction's growth model; it holds when the
+        prediction has none).
+      current: optional (J, 3) current pose (e.g. ``prediction.anchor``) used for times in
+        ``[0, dt)``. Its variance is the prediction's sensing variance inflated by the
+        anchor age (``HumanPrediction.current_var``), or the first frame's variance when
+        the prediction carries no sensing model. Without it those times take the first
         predicted frame.
-      current: optional (J, 3) current pose (zero variance) used for times in
-        ``[0, dt)``; without it those times take the first predicted frame.
 
     Returns:
-      ``HumanSpheres`` with weights ``prediction.action_proba``.
+      ``HumanSpheres`` with weights ``prediction.action_proba`` (summing to 1 for the
+      predictor's output: unseen actions are broad catch-all hypotheses).
     """
     mean, var = jnp.asarray(prediction.mean), jnp.asarray(prediction.var)
     if mean.ndim != 4 or mean.shape[-1] != 3 or var.shape != mean.shape:
@@ -78,18 +79,9 @@ def human_spheres(prediction, skeleton, times, *, current=None) -> HumanSpheres:
     t_np = np.asarray(times) if not isinstance(times, jax.core.Tracer) else None
     if t_np is not None and (t_np.ndim != 1 or not np.all(np.isfinite(t_np))):
         raise ValueError(f"times must be a finite (T,) array of seconds, got shape {t_np.shape}.")
-    n_f = mean.shape[1]
-    frame_t = (jnp.arange(n_f) + 1.0) * prediction.dt
-    if current is not None:
-        cur = jnp.broadcast_to(
-            jnp.asarray(current, mean.dtype), (mean.shape[0], 1) + mean.shape[2:]
-        )
-        mean = jnp.concatenate([cur, mean], axis=1)
-        var = jnp.concatenate([jnp.zeros_like(cur) + 1e-8, var], axis=1)
-        frame_t = jnp.concatenate([jnp.zeros(1), frame_t])
-    t = jnp.asarray(times, mean.dtype)
-    m = _interp_frames(mean, frame_t.astype(mean.dtype), t)  # (A, T, J, 3)
-    v = _interp_frames(var, frame_t.astype(mean.dtype), t)
+    if current is not None and jnp.shape(current) != mean.shape[2:]:
+        raise ValueError(f"current must be the ({mean.shape[2]}, 3) current pose.")
+    m, v = prediction.at(times, current=current)  # (A, T, J, 3)
     ja, jb, u, radius = (np.asarray(x) for x in skeleton.sphere_weights())
     u = jnp.asarray(u, mean.dtype)[:, None]
     centres = (1 - u) * m[:, :, ja] + u * m[:, :, jb]  # (A, T, H, 3)

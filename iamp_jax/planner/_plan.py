@@ -24,10 +24,11 @@ from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
 from ..kernels import cov_factors
-from ._costs import screen_merged, select_pairs, trajectory_cost, verify
+from ._costs import human_factors, screen_merged, select_pairs, trajectory_cost
 from ._problem import INFEASIBLE, INVALID_INPUT, OK, PlannerConfig, PlanningProblem, PlanResult
+from ._verify import moving_index, verify
 
-__all__ = ["plan", "initial_trajectories", "hold_if_infeasible", "input_valid"]
+__all__ = ["plan", "initial_trajectories", "input_valid"]
 
 DEFAULT_CONFIG = PlannerConfig()
 
@@ -57,18 +58,20 @@ def initial_trajectories(problem: PlanningProblem, config: PlannerConfig):
 
 
 def input_valid(problem: PlanningProblem):
-    """() bool, in the graph: the checks of ``PlanningProblem.create`` on traced values."""
+    """() bool, in the graph: the checks of ``PlanningProblem.create`` on traced values.
+
+    Finite start, start velocity, goal, times, obstacles, boxes, human data and cost
+    weights; start and goal inside the joint limits; SPD human covariances; human radii
+    > 0 and static sphere radii >= 0; box half extents > 0; cost weights >= 0; delta in
+    (0, 1); action weights >= 0 summing to <= 1; increasing times.
+    """
     lo, hi = problem.robot.q_limits[:, 0], problem.robot.q_limits[:, 1]
     h = problem.human
-    finite = jnp.all(
-        jnp.array(
-            [
-                jnp.all(jnp.isfinite(x))
-                for x in (problem.q_start, problem.qd_start, problem.q_goal, problem.times)
-                + (h.weights, h.means, h.covs, problem.obstacle_spheres)
-            ]
-        )
-    )
+    w = jax.tree_util.tree_leaves(problem.weights)
+    arrays = (problem.q_start, problem.qd_start, problem.q_goal, problem.times, problem.delta)
+    arrays += (h.weights, h.means, h.covs, h.radii, problem.obstacle_spheres)
+    arrays += (problem.box_poses, problem.box_half, *w)
+    finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(x)) for x in arrays]))
     tol = 1e-5
     inside = jnp.all(
         (problem.q_start >= lo - tol)
@@ -81,7 +84,10 @@ def input_valid(problem: PlanningProblem):
     delta_ok = (problem.delta > 0) & (problem.delta < 1)
     weights_ok = jnp.all(h.weights >= 0) & (jnp.sum(h.weights) <= 1 + 1e-4)
     times_ok = jnp.all(jnp.diff(problem.times) > 0)
-    return finite & inside & spd & delta_ok & weights_ok & times_ok
+    radii_ok = jnp.all(h.radii > 0) & jnp.all(problem.obstacle_spheres[:, 3] >= 0)
+    boxes_ok = jnp.all(problem.box_half > 0)
+    costs_ok = jnp.all(jnp.array([jnp.all(x >= 0) for x in w]))
+    return finite & inside & spd & delta_ok & weights_ok & times_ok & radii_ok & boxes_ok & costs_ok
 
 
 def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
@@ -94,13 +100,14 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
 
     win = config.window_slice
     means_w = prob.human.means[:, win]
-    moving = jnp.asarray([i for i, m in enumerate(prob.robot.sphere_moving) if m], jnp.int32)
+    moving = moving_index(prob.robot)
     n_pairs = len(moving) * prob.human.radii.shape[0]
     k = min(config.active_pairs, n_pairs)
 
     def select(x):
         S = jax.vmap(prob.robot.spheres)(full(x)[win])[:, moving]
-        return select_pairs(prob, screen_merged(prob, S, means_w, factors), means_w, factors, k)[1]
+        screen = screen_merged(prob, S, means_w, factors[0])
+        return select_pairs(prob, screen, means_w, factors, k)
 
     def cost(x, active):
         return trajectory_cost(full(x), prob, config, active)[0]
@@ -123,7 +130,7 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
     (x, _, _), _ = jax.lax.scan(step, (x0, opt.init(x0), active0), jnp.arange(config.n_iters))
     trajs = jax.vmap(full)(x)
     costs = jax.vmap(cost)(x, jax.vmap(select)(x))
-    checks = jax.vmap(lambda q: verify(q, prob, config, factors))(trajs)
+    checks = jax.vmap(lambda q: verify(q, prob, config))(trajs)
     return trajs, costs, checks
 
 
@@ -139,6 +146,18 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
     Returns:
       PlanResult: the best feasible start's trajectory (T, dof), or the least-violating
       one with status INFEASIBLE, or the start pose held with status INVALID_INPUT.
+
+    What status OK guarantees (``verify``; defaults ``risk="body"``, ``substeps=4``,
+    ``bound="min"``), for the motion executed by linear interpolation in joint space:
+    joint position, velocity and acceleration limits hold; static and self clearance are
+    >= 0 at every instant (swept spheres); and at every instant of the dynamic window the
+    probability that any robot sphere touches any human sphere is <= 1 - delta under the
+    prediction's model: Gaussian human sphere centres (``HumanSpheres``, mixture over
+    action hypotheses), means and covariances linear between waypoints, a centre's
+    deviation from its mean fixed within a sub-interval. The probability is bounded by the
+    union bound over all pairs (no independence assumed), each pair by min(eq. 11, the
+    eigen-aligned box bound). ``risk="pair"`` certifies only the paper's eq. 7 (the worst
+    single pair); ``substeps=0`` only the waypoints.
     """
     T = problem.times.shape[0]
     if T != config.n_waypoints:
@@ -153,19 +172,26 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
     safe = lambda x: jnp.clip(jnp.nan_to_num(x), lo, hi)  # noqa: E731
     h = problem.human
     covs = jnp.where(valid, h.full_covs(), jnp.eye(3, dtype=h.covs.dtype))
+    keep = lambda x, fallback: jnp.where(valid, x, fallback)  # noqa: E731
+    O = problem.obstacle_spheres
     prob = problem.replace(
         q_start=safe(problem.q_start),
         q_goal=safe(problem.q_goal),
         qd_start=jnp.nan_to_num(problem.qd_start),
-        delta=jnp.where(valid, problem.delta, 0.5),
+        times=keep(problem.times, jnp.linspace(0.0, 1.0, T, dtype=problem.times.dtype)),
+        delta=keep(problem.delta, 0.5),
+        obstacle_spheres=keep(O, jnp.zeros_like(O).at[:, :3].set(1e3)),
+        box_poses=keep(problem.box_poses, jnp.eye(4, dtype=O.dtype).at[:3, 3].set(1e3)),
+        box_half=keep(problem.box_half, 0.1),
+        weights=jax.tree_util.tree_map(lambda x: keep(x, 0.0), problem.weights),
         human=type(h)(
-            weights=jnp.where(valid, h.weights, 0.0),
+            weights=keep(h.weights, 0.0),
             means=jnp.nan_to_num(h.means),
             covs=covs,
-            radii=h.radii,
+            radii=keep(h.radii, 0.1),
         ),
     )
-    factors = cov_factors(prob.human.full_covs()[:, config.window_slice])
+    factors = human_factors(prob, config)
     x0 = initial_trajectories(prob, config)[:, 1:-1]  # decision variables: interior waypoints
     devices = jax.devices()
     if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
@@ -181,18 +207,19 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
     else:
         run = functools.partial(_optimise, config=config)
     trajs, costs, checks = run(prob, factors, x0)
-    feasible = checks["feasible"] & valid
+    feasible = checks.feasible & valid
     score = jnp.where(feasible, costs, jnp.inf)
-    best = jnp.where(jnp.any(feasible), jnp.argmin(score), jnp.argmin(checks["violation"]))
+    best = jnp.where(jnp.any(feasible), jnp.argmin(score), jnp.argmin(checks.violation))
     status = jnp.where(~valid, INVALID_INPUT, jnp.where(jnp.any(feasible), OK, INFEASIBLE))
     traj = jnp.where(valid, trajs[best], jnp.broadcast_to(prob.q_start, trajs[best].shape))
-    pick = lambda k: checks[k][best]  # noqa: E731
+    pick = lambda k: getattr(checks, k)[best]  # noqa: E731
     return PlanResult(
         trajectory=traj,
         times=problem.times,
         status=status.astype(jnp.int32),
         max_bound=pick("max_bound"),
         bound=pick("bound"),
+        bound_checks=pick("bound_checks"),
         clearance=pick("clearance"),
         self_clearance=pick("self_clearance"),
         cost=jnp.nan_to_num(costs[best], nan=jnp.inf),
@@ -200,20 +227,3 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
         feasible=feasible,
         best=best.astype(jnp.int32),
     )
-
-
-def hold_if_infeasible(result: PlanResult, q_safe, step: float):
-    """Paper V: when no start is feasible, hold the last collision-free pose and wait.
-
-    Args:
-      result: the plan.
-      q_safe: (dof,) last collision-free configuration (e.g. the current pose).
-      step: the replanning period, s: the delay added when holding.
-
-    Returns:
-      ``(trajectory (T, dof), delay ())``: the plan and 0 when it is OK, else ``q_safe``
-      held at every waypoint and ``step``.
-    """
-    ok = result.status == OK
-    held = jnp.broadcast_to(jnp.asarray(q_safe, result.trajectory.dtype), result.trajectory.shape)
-    return jnp.where(ok, result.trajectory, held), jnp.where(ok, 0.0, step)

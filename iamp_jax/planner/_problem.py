@@ -88,6 +88,21 @@ class PlannerConfig:
     """Newton iterations in the optimised bound (a valid, slightly larger bound)."""
     verify_iters: int = 8
     """Newton iterations in the feasibility check."""
+    risk: str = "body"
+    """What status ok bounds (DESIGN.md 5.7). "body": at every checked time, the union
+    bound over all robot-sphere x human-sphere pairs of P(any pair touches), each action
+    hypothesis clipped at its weight, is <= 1 - delta. "pair": the paper's eq. 7, the
+    largest single-pair mixture bound is <= 1 - delta (kept to reproduce its tables)."""
+    bound: str = "min"
+    """Per-pair bound: "min" of eq. 11's volume bound and the eigen-aligned box bound
+    (DESIGN.md 5.13), or "volume" (eq. 11 alone)."""
+    substeps: int = 4
+    """Check points per waypoint interval in ``verify`` (continuous time, DESIGN.md 5.14):
+    each sub-interval is checked at its midpoint with every sphere grown to cover its
+    whole sub-interval. 0 checks the waypoints only (not rigorous between them)."""
+    verify_pairs: int = 16
+    """Pairs per check point whose exact bound ``verify`` computes; every other pair enters
+    through its rigorous screened value."""
     shard_starts: bool = True
     """With several devices (and n_starts divisible by their number) the starts are
     sharded over them with ``jax.shard_map`` (DESIGN.md 5.11). On a CPU host, expose the
@@ -98,6 +113,12 @@ class PlannerConfig:
             raise ValueError(f"n_waypoints must be >= 3, got {self.n_waypoints}.")
         if self.n_starts < 1 or self.n_iters < 0:
             raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
+        if self.risk not in ("body", "pair"):
+            raise ValueError(f"risk must be 'body' or 'pair', got {self.risk!r}.")
+        if self.bound not in ("min", "volume"):
+            raise ValueError(f"bound must be 'min' or 'volume', got {self.bound!r}.")
+        if self.substeps < 0 or self.verify_pairs < 1 or self.active_pairs < 1:
+            raise ValueError("substeps must be >= 0 and verify_pairs, active_pairs >= 1.")
         if self.window is not None:
             a, b = self.window
             if not 0 <= a < b <= self.n_waypoints:
@@ -109,6 +130,21 @@ class PlannerConfig:
     @property
     def window_slice(self) -> slice:
         return slice(*(self.window or (0, self.n_waypoints)))
+
+    @property
+    def n_checks(self) -> int:
+        """Check points of ``verify``: (T - 1) * substeps midpoints, or the T waypoints."""
+        T = self.n_waypoints
+        return (T - 1) * self.substeps if self.substeps else T
+
+    def check_window(self) -> np.ndarray:
+        """Indices of the check points whose human bound is checked (the dynamic window:
+        waypoints [a, b), or the sub-steps of the intervals that start at them)."""
+        a, b = self.window or (0, self.n_waypoints)
+        if not self.substeps:
+            return np.arange(a, b)
+        last = min(b, self.n_waypoints - 1)
+        return np.arange(a * self.substeps, max(last, a) * self.substeps)
 
 
 def no_human(n_waypoints: int) -> HumanSpheres:
@@ -304,9 +340,13 @@ class PlanResult:
     status: jax.Array
     """() int: OK, INFEASIBLE or INVALID_INPUT."""
     max_bound: jax.Array
-    """() largest collision-probability bound over the dynamic window."""
+    """() largest collision-probability bound over the dynamic window (``risk``: the
+    whole body or the worst pair), over the whole executed motion."""
     bound: jax.Array
-    """(T,) bound per waypoint (0 outside the window)."""
+    """(T,) per waypoint, the largest check-point bound of the intervals touching it (0
+    outside the window)."""
+    bound_checks: jax.Array
+    """(N,) the bound at each of ``verify``'s check points (``PlannerConfig.n_checks``)."""
     clearance: jax.Array
     """() minimum static clearance, m (inf without obstacles)."""
     self_clearance: jax.Array

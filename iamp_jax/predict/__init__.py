@@ -10,7 +10,7 @@ from ._evaluate import evaluate as evaluate
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_predict_proba as ivm_predict_proba
-from ._predictor import HumanPrediction as HumanPrediction
+from ._prediction import HumanPrediction as HumanPrediction
 from ._predictor import IntentionPredictor as IntentionPredictor
 from ._predictor import PredictorConfig as PredictorConfig
 from ._spgp import SPGP as SPGP

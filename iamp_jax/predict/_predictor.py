@@ -15,17 +15,50 @@ Prediction (``predict``) runs in three steps:
 
 Fallbacks (reported in ``HumanPrediction.source``):
 - An unseen progress state uses the nearest seen state (fewest differing action counts).
-- A single-class state has ``p(c) = 1`` for its only action.
-- An action that has no SPGP at p holds the current pose with the pooled variance (its
-  weight there is 0).
+- A single-class state has ``p(c) = 1`` for its only action (before the catch-all).
+- An action unseen at p (no training window of it there) is a catch-all hypothesis: it
+  holds the anchor pose with the broad variance ``catchall_factor`` (4) times the pooled
+  mean-square displacement per channel (plus the sensing variance), and the unseen
+  actions share the weight ``unseen_weight`` (0.02); the seen ones are scaled by
+  ``1 - unseen_weight``, so ``action_proba`` sums to 1. An action seen too rarely for an
+  SPGP (one window) holds the pose with the pooled displacement variance.
 Untracked frames in the window are filled by interpolation (``human.fill_invalid``); a
 window with no tracked frame at all raises ValueError.
+
+Predictive variance (DESIGN.md 5.15): ``HumanPrediction.var`` is the variance of where
+the joint will be (the noise-free truth), per channel, not the posterior of the mean:
+
+    var_k = s_k (latent_k + noise + D(age)) + sensing                    (frame k < n_f)
+
+- ``latent_k + noise``: the SPGP predictive variance of the displacement target (eq. 2,
+  ``spgp_predict(..., noise=True)``), the learned noise ``noise_var_`` included;
+- ``sensing``: per joint and axis, the variance of the current (anchor) pose about the
+  truth, since the prediction is a displacement from it. Estimated at ``fit`` from the
+  training truth: the spread of ``observed - truth`` about each subject's mean per joint
+  and axis (jitter, depth noise, inferred joints), plus the per-subject bias variance
+  pooled over subjects, joints and axes (``_sensing_var``). Without truth, from DESIGN.md
+  6: ``sensing_bias^2 + jitter^2`` (1.5 cm bias, 5 mm jitter on the body, 11 mm on the
+  hands);
+- ``D(age)``: the growth model below at the age of the anchor pose (the last tracked
+  frame; after a dropout it is up to n_p - 1 frames old), ``HumanPrediction.anchor_age``;
+- ``s_k``: per-lead-time scale factors (>= 1) of the motion part, fitted on held-out
+  TRAINING subjects (fit refits itself on the other training subjects, replays the
+  held-out ones, and takes per lead time the smallest s >= 1 whose highest-density-region
+  coverage of the truth reaches ``calibration_levels``; see ``_calibration``), then the
+  models are fitted on all training subjects. Never fitted on test data.
+
+Growth past the horizon (and for the anchor age): ``D(t) = a t^b`` per joint and axis,
+the mean-square displacement of the true pose over a lead time t (the error of holding
+the position), fitted by least squares in log-log over the lead times 1..n_f frames of
+the training data (b clipped to [0.5, 2]). Past the horizon the mean holds the last
+predicted frame (the truth, on average, comes to rest at the end of a reach) and the
+variance is ``var_{n_f} + D(t - n_f dt)``, monotone in t (``HumanPrediction.at``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import jax
@@ -38,11 +71,14 @@ from ..human import FeatureConfig, MotionDatabase, fill_invalid, frame_features,
 from ..task import progress_key, progress_states
 from ._coherence import TemporalCoherence
 from ._ivm import IVM, IVMParams, ivm_predict_proba
+from ._prediction import HumanPrediction, _growth
 from ._spgp import SPGP, SPGPParams, spgp_predict
+from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
-PREDICTOR_FORMAT_VERSION = 1
+PREDICTOR_FORMAT_VERSION = 2
+"""2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
 _KIND = "iamp_jax.IntentionPredictor"
 
 
@@ -64,25 +100,53 @@ class PredictorConfig:
     """Windows per model (uniform subsample; bounds training time)."""
     progress: bool = True
     seed: int = 0
+    calibrate: bool = False
+    """Fit the per-lead-time variance scales on held-out training subjects (about 2x the
+    training time). Off by default: with few training subjects the sub-model fitted
+    without the held-out ones is weaker than the final model, and the scales it gives
+    over-widen the prediction (measured: scales 5-6 and 99.6 % coverage at 90 % with
+    three training subjects); the uncalibrated variance already met the target."""
+    calibration_holdout: float = 0.25
+    """Fraction of the training subjects held out for the scale fit (at least one)."""
+    calibration_levels: tuple[float, ...] = (0.9, 0.95, 0.99)
+    """HDR levels whose coverage the fitted scales must reach on the held-out subjects."""
+    calibration_step: int = 1
+    """Replay every calibration_step-th frame of the held-out subjects."""
+    unseen_weight: float = 0.02
+    """Total weight of the catch-all hypotheses of actions unseen at a progress state."""
+    catchall_factor: float = 4.0
+    """Catch-all variance: this times the pooled mean-square displacement per channel."""
+    sensing_bias: float = 0.015
+    """Per-axis sensing bias sigma, m (DESIGN.md 6), used when the data has no truth."""
+    sensing_jitter: tuple[float, float] = (0.005, 0.011)
+    """Per-axis jitter sigma on body and hand joints, m, used when the data has no truth."""
+
+    def __post_init__(self):
+        if not 0 <= self.unseen_weight < 1:
+            raise ValueError(f"unseen_weight must lie in [0, 1), got {self.unseen_weight}.")
+        if not 0 < self.calibration_holdout < 1:
+            raise ValueError("calibration_holdout must lie in (0, 1).")
+        if any(not 0 < q < 1 for q in self.calibration_levels):
+            raise ValueError("calibration_levels must lie in (0, 1).")
 
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
-class HumanPrediction:
-    """Predicted human intention and short-term motion (eq. 4 mixture components)."""
+class _Calibration:
+    """The variance model shared by all progress states (traced leaves)."""
 
-    action_proba: jax.Array
-    """(A,) current-action probabilities p(c | F, p) (eq. 3)."""
-    next_action_proba: jax.Array
-    """(A,) next-action probabilities sum_c p(c | F, p) p(n | p, c) (eq. 1)."""
-    mean: jax.Array
-    """(A, n_f, J, 3) per-action predicted joint positions, m."""
-    var: jax.Array
-    """(A, n_f, J, 3) per-action per-channel variances, m^2."""
-    dt: float = field(metadata=dict(static=True), default=1 / 15)
-    """Time between predicted frames, s."""
-    source: str = field(metadata=dict(static=True), default="exact")
-    """How the progress state was served: "exact" or "nearest-progress"."""
+    sensing_var: jax.Array
+    """(J, 3) variance of the observed pose about the truth, m^2."""
+    growth_coef: jax.Array
+    """(J, 3) a of D(t) = a t^b, m^2 s^-b."""
+    growth_power: jax.Array
+    """(J, 3) b of D(t) = a t^b."""
+    scale: jax.Array
+    """(n_f,) per-lead-time scale s_k of the motion variance (>= 1)."""
+    catchall_var: jax.Array
+    """(n_f, J, 3) variance of a catch-all hypothesis (sensing included), m^2."""
+    unseen_weight: jax.Array
+    """() total weight of the catch-all hypotheses."""
 
 
 @jax.tree_util.register_dataclass
@@ -100,25 +164,38 @@ class _StateModel:
     """(P,) fallback displacement variance."""
 
 
-def _online(model: _StateModel, positions, valid, objects, next_table, *, fps, hands, cfg, A):
-    """The jitted online path for one progress state."""
+def _online(
+    model: _StateModel, cal: _Calibration, positions, valid, objects, next_table, *, fps, hands,
+    cfg, A,
+):  # fmt: skip
+    """The jitted online path for one progress state (eqs. 1-4 and the variance model)."""
     pos = fill_invalid(positions, valid)
+    n_p, J = pos.shape[:2]
+    last = jnp.max(jnp.where(valid, jnp.arange(n_p)[:, None], -1), axis=0)  # (J,)
+    age = (n_p - 1 - jnp.min(last)).astype(pos.dtype) / fps  # the stalest joint's anchor
     F = frame_features(pos, fps, objects, hands, cfg)  # (n_p, D)
     if model.ivm is None:
         proba = jnp.zeros(A).at[model.class_index[0]].set(1.0)
     else:
         pc = ivm_predict_proba(model.ivm, F[None])[0]
         proba = jnp.zeros(A).at[model.class_index].set(pc)
+    seen = jnp.zeros(A, bool).at[model.class_index].set(True)
+    n_unseen = A - jnp.sum(seen)
+    w_unseen = jnp.where(n_unseen > 0, cal.unseen_weight, 0.0)
+    proba = jnp.where(seen, proba * (1 - w_unseen), w_unseen / jnp.maximum(n_unseen, 1))
     x = F.reshape(1, -1) if model.spgp.kernel == "se" else F[None]
-    mean_d, var_d = jax.vmap(lambda p: spgp_predict(p, x))(model.spgp)  # (A, 1, P)
+    mean_d, var_d = jax.vmap(lambda p: spgp_predict(p, x, noise=True))(model.spgp)  # (A, 1, P)
     mean_d, var_d = mean_d[:, 0], var_d[:, 0]
     var_d = jnp.where(model.has_spgp[:, None], var_d, model.pooled_var[None])
     mean_d = jnp.where(model.has_spgp[:, None], mean_d, 0.0)
-    J = pos.shape[1]
     n_f = cfg.n_f
     mean = pos[-1][None, None] + mean_d.reshape(A, n_f, J, 3)
+    aged = _growth(cal.growth_coef, cal.growth_power, age)  # (J, 3) D(anchor age)
+    motion = var_d.reshape(A, n_f, J, 3) + aged
+    var = motion * cal.scale[:, None, None] + cal.sensing_var
+    var = jnp.where(seen[:, None, None, None], var, cal.catchall_var[None] + aged)
     nxt = proba @ next_table  # (A,) eq. 1 marginalised over the current action
-    return proba, nxt, mean, var_d.reshape(A, n_f, J, 3)
+    return proba, nxt, mean, var, pos[-1], age
 
 
 def _pad_stack(params: list[SPGPParams]) -> SPGPParams:
@@ -155,7 +232,12 @@ class IntentionPredictor:
     """
 
     def fit(self, db: MotionDatabase, config: PredictorConfig | None = None) -> IntentionPredictor:
-        """Train on a MotionDatabase (see the module docstring)."""
+        """Train on a MotionDatabase (see the module docstring).
+
+        Trains the IVMs, SPGPs and coherence tables, the sensing and growth models and,
+        with ``config.calibrate``, the per-lead-time variance scales on held-out training
+        subjects (``calibration_scale_``; ``calibration_report_`` has their coverage).
+        """
         if not isinstance(db, MotionDatabase):
             raise ValueError("fit needs a MotionDatabase (see iamp_jax.human).")
         cfg = config or PredictorConfig()
@@ -234,7 +316,30 @@ class IntentionPredictor:
         self.fps_ = float(db[0].fps)
         self.objects_ = None if objects is None else jnp.asarray(objects, jnp.float32)
         self._compiled = {}
+        sensing = _sensing_var(db, cfg)
+        coef, power = _fit_growth(db, cfg, sensing)
+        catchall = cfg.catchall_factor * np.mean(disp**2, 0).reshape(fc.n_f, -1, 3) + sensing
+        f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
+        self.calibration_ = _Calibration(
+            sensing_var=f32(sensing),
+            growth_coef=f32(coef),
+            growth_power=f32(power),
+            scale=jnp.ones(fc.n_f, jnp.float32),
+            catchall_var=f32(catchall),
+            unseen_weight=f32(cfg.unseen_weight),
+        )
+        self.calibration_report_ = None
+        if cfg.calibrate:
+            scale, report = _fit_scales(db, cfg)
+            self.calibration_ = dataclasses.replace(self.calibration_, scale=f32(scale))
+            self.calibration_report_ = report
         return self
+
+    @property
+    def calibration_scale_(self) -> np.ndarray:
+        """(n_f,) fitted per-lead-time variance scales s_k (ones when not calibrated)."""
+        self._check_fitted()
+        return np.asarray(self.calibration_.scale)
 
     # ---- prediction ------------------------------------------------------------------
 
@@ -287,16 +392,30 @@ class IntentionPredictor:
         fn = self._compiled.get(key)
         if fn is None:
             fn = jax.jit(
-                lambda m, x, v, o, t: _online(
-                    m, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands, cfg=cfg.features, A=A
+                lambda m, c, x, v, o, t: _online(
+                    m, c, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands,
+                    cfg=cfg.features, A=A,
                 )
-            )
+            )  # fmt: skip
             self._compiled[key] = fn
         pos = np.where(valid[..., None], positions, 0.0)
-        proba, nxt, mean, var = fn(
-            self.models_[key], pos, valid, self.objects_, self.next_tables_[key]
+        cal = self.calibration_
+        proba, nxt, mean, var, anchor, age = fn(
+            self.models_[key], cal, pos, valid, self.objects_, self.next_tables_[key]
         )
-        return HumanPrediction(proba, nxt, mean, var, dt=1.0 / self.fps_, source=source)
+        return HumanPrediction(
+            proba,
+            nxt,
+            mean,
+            var,
+            anchor=anchor,
+            anchor_age=age,
+            sensing_var=cal.sensing_var,
+            growth_coef=cal.growth_coef,
+            growth_power=cal.growth_power,
+            dt=1.0 / self.fps_,
+            source=source,
+        )
 
     # ---- persistence -------------------------------------------------------------------
 
@@ -325,9 +444,12 @@ class IntentionPredictor:
             fps=self.fps_,
             states=states,
             has_objects=self.objects_ is not None,
+            calibration_report=self.calibration_report_,
         )
         if self.objects_ is not None:
             arrays["objects"] = np.asarray(self.objects_)
+        for f in dataclasses.fields(_Calibration):
+            arrays[f"cal_{f.name}"] = np.asarray(getattr(self.calibration_, f.name))
         return write_archive(path, _KIND, PREDICTOR_FORMAT_VERSION, header, arrays)
 
     @classmethod
@@ -338,6 +460,7 @@ class IntentionPredictor:
         header, arrays = read_archive(path, _KIND, PREDICTOR_FORMAT_VERSION)
         self = cls()
         c = header["config"]
+        c = {k: tuple(v) if isinstance(v, list) else v for k, v in c.items()}
         self.config_ = PredictorConfig(**{**c, "features": FeatureConfig(**c["features"])})
         self.skeleton_ = Skeleton.from_dict(header["skeleton"])
         self.action_names_ = tuple(header["action_names"])
@@ -351,11 +474,21 @@ class IntentionPredictor:
             key = tuple(st["key"])
             self.models_[key] = jax.tree_util.tree_unflatten(treedef, leaves)
             self.next_tables_[key] = jnp.asarray(arrays[f"t{i}"])
+        self.calibration_ = _Calibration(
+            **{
+                f.name: jnp.asarray(arrays[f"cal_{f.name}"])
+                for f in dataclasses.fields(_Calibration)
+            }
+        )
+        self.calibration_report_ = header.get("calibration_report")
         return self
 
 
 def _template(st) -> _StateModel:
     z = jnp.zeros(())
     ivm = IVMParams(z, z, z, z, z, kernel=st["ivm_kernel"]) if st["has_ivm"] else None
-    spgp = SPGPParams(z, z, z, z, z, z, z, z, z, kernel=st["spgp_kernel"])
+    spgp = SPGPParams(z, z, z, z, z, z, z, z, z, noise_var=z, kernel=st["spgp_kernel"])
     return _StateModel(ivm, z, spgp, z, z)
+
+
+# ---- the variance model (fit-time helpers) --------------------------------------------

@@ -16,7 +16,9 @@ Hyperparameters (log s^2, log noise and, for "se", log l) are learned by maximis
 farthest-point subset of the training inputs; with ``learn_pseudo=True`` and the "se"
 kernel they are optimised too. Prediction is precomputed down to two matrix products:
 ``mean = K_su W``, ``var = k_ss - diag(K_su Q K_us)``, with
-``Q = K_uu^-1 - (K_uu + K_uf diag(1/nu) K_fu)^-1`` (the FITC predictive equations).
+``Q = K_uu^-1 - (K_uu + K_uf diag(1/nu) K_fu)^-1`` (the FITC predictive equations). That
+is the latent variance (of the mean function); ``spgp_predict(..., noise=True)`` adds the
+learned noise variance and gives the predictive variance of a new observation.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ class SPGPParams:
     """(M, P) predictive mean weights (standardised outputs)."""
     Q: jax.Array
     """(M, M) predictive variance matrix."""
+    noise_var: jax.Array | None = None
+    """() learned noise variance of the standardised outputs (floor included)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
 
 
@@ -74,13 +78,28 @@ def _cov(X, Y, log_amp, log_width, kernel: str):
     return amp * jnp.exp(-0.5 * jnp.maximum(d2, 0.0) / (width * width))
 
 
-def spgp_predict(params: SPGPParams, X):
-    """Predictive mean and variance per channel for inputs X (S, ...) -> (S, P), (S, P)."""
+def spgp_predict(params: SPGPParams, X, noise: bool = False):
+    """Predictive mean and variance per channel (eq. 2).
+
+    Args:
+      params: a fitted ``SPGPParams``.
+      X: (S, ...) inputs, shaped like the training inputs.
+      noise: False (default): the latent FITC variance of the mean function. True: plus
+        the learned noise variance ``noise_var * y_scale^2``, the predictive variance of
+        a new target.
+
+    Returns:
+      ``(mean (S, P), var (S, P))`` in the units of the targets (and their squares).
+    """
     Zx = (jnp.asarray(X) - params.x_mean) / params.x_scale
     Ksu = _cov(Zx, params.Z, params.log_amp, params.log_width, params.kernel)
     mean = Ksu @ params.W
     latent = jnp.exp(params.log_amp) - jnp.sum((Ksu @ params.Q) * Ksu, axis=1)
     latent = jnp.maximum(latent, 0.0)
+    if noise:
+        if params.noise_var is None:
+            raise ValueError("these SPGPParams carry no noise_var; refit the SPGP.")
+        latent = latent + params.noise_var
     return mean * params.y_scale + params.y_mean, latent[:, None] * params.y_scale**2
 
 
@@ -199,6 +218,7 @@ class SPGP:
             y_scale=f32(y_scale),
             W=f32(W),
             Q=f32(Q),
+            noise_var=f32(self.noise_var_),
             kernel=self.kernel,
         )
         return self
@@ -276,8 +296,11 @@ class SPGP:
         if not hasattr(self, "params_"):
             raise ValueError("this SPGP is not fitted yet; call fit(X, Y) first.")
 
-    def predict(self, X):
-        """(mean (S, P), var (S, P)): latent predictive moments per output channel."""
+    def predict(self, X, noise: bool = False):
+        """(mean (S, P), var (S, P)): predictive moments per output channel.
+
+        ``var`` is the latent variance, or with ``noise=True`` latent plus learned noise.
+        """
         self._check_fitted()
         X = self._inputs(X)
         if X.shape[1:] != self.params_.Z.shape[1:]:
@@ -285,5 +308,7 @@ class SPGP:
                 f"X rows have shape {X.shape[1:]}, the SPGP was fitted on "
                 f"{self.params_.Z.shape[1:]}."
             )
-        mean, var = jax.jit(spgp_predict)(self.params_, X.astype(np.float32))
+        mean, var = jax.jit(spgp_predict, static_argnums=2)(
+            self.params_, X.astype(np.float32), bool(noise)
+        )
         return np.asarray(mean), np.asarray(var)

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._spheres import Shape, cover_shape
+from ._sweep import joint_axes, lever_arms, sweep_bound
 
 __all__ = ["Robot", "iiwa14", "fetch_arm"]
 
@@ -443,7 +444,9 @@ class Robot:
         q = jnp.asarray(q)
         if q.shape != (self.dof,):
             raise ValueError(f"q must have shape ({self.dof},) for {self.name}, got {q.shape}.")
-        Rs, ps = self._frames(q)
+        return self._spheres_from_frames(*self._frames(q))
+
+    def _spheres_from_frames(self, Rs, ps):
         local = self.sphere_local.astype(Rs[0].dtype)
         out, start = [], 0
         for link, n in _runs(self.sphere_link):  # spheres come grouped by link
@@ -453,6 +456,30 @@ class Robot:
             start += n
         c = jnp.concatenate(out) if out else jnp.zeros((0, 3), local.dtype)
         return jnp.concatenate([c, self.sphere_radius[:, None].astype(c.dtype)], axis=1)
+
+    def lever_arms(self):
+        """(S, dof) configuration-independent bound on each sphere centre's distance to
+        each joint axis, m (0 where the joint does not move the sphere); see ``_sweep``."""
+        return lever_arms(self)
+
+    def swept_spheres(self, q, dq, levers=None):
+        """Spheres at q whose radii cover the whole joint-space segment ``q + tau dq``,
+        ``|tau| <= 1`` (a rigorous bound on each centre's travel, derived in ``_sweep``).
+
+        Args:
+          q: (dof,) joint angles at the segment's middle, rad.
+          dq: (dof,) half of the segment, rad.
+          levers: optional precomputed ``lever_arms()``.
+
+        Returns:
+          (S, 4) centres at q (m) and inflated radii (m).
+        """
+        q = jnp.asarray(q)
+        Rs, ps = self._frames(q)
+        sph = self._spheres_from_frames(Rs, ps)
+        axes, points = joint_axes(self, Rs, ps)
+        grow = sweep_bound(self, sph[:, :3], axes, points, jnp.asarray(dq, sph.dtype), levers)
+        return sph.at[:, 3].add(grow)
 
     def self_distances(self, spheres):
         """(..., P) signed distances of the self-collision pairs, m (negative: penetration).

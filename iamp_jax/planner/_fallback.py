@@ -1,0 +1,106 @@
+"""What the robot does when no start is feasible: brake to rest, checked (paper V).
+
+The paper's robot waits when planning fails. Stopping takes time and distance at finite
+acceleration, so an instant hold of the current pose is not what a real arm executes.
+``brake`` decelerates every joint uniformly from the start velocity to rest, all joints
+stopping together at ``t_s = max_j |qd_j| / (f a_j)`` (f = ``limit_fraction``), then holds.
+``hold_if_infeasible`` executes the plan when it is ok, and otherwise this braking
+trajectory, verified by the same rigorous ``verify`` as any plan: its ``safe`` flag says
+whether even braking keeps the collision bound and clearances.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from ._problem import OK, PlannerConfig, PlanningProblem, PlanResult
+from ._verify import Verification, verify
+
+__all__ = ["brake", "hold_if_infeasible", "Fallback"]
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Fallback:
+    """The trajectory to execute after a plan, and what it costs."""
+
+    trajectory: jax.Array
+    """(T, dof) the plan when ok, else the braking trajectory, rad."""
+    delay: jax.Array
+    """() added time, s: 0 when the plan is ok, else the replanning step."""
+    braking: jax.Array
+    """() bool: the plan was not ok and the robot brakes."""
+    safe: jax.Array
+    """() bool: the returned trajectory passes ``verify`` (False: even braking is not safe
+    under the prediction; the caller should raise an alarm or slow the person's side)."""
+    stop_time: jax.Array
+    """() time the braking takes from the start, s (0 when the plan is executed)."""
+    check: Verification
+    """``verify`` of the returned trajectory."""
+
+
+def _braking(problem: PlanningProblem, fraction):
+    q0, qd = problem.q_start, problem.qd_start
+    a = fraction * problem.robot.a_limits
+    t_s = jnp.max(jnp.abs(qd) / a)
+    t = problem.times - problem.times[0]
+    tc = jnp.minimum(t, t_s)[:, None]
+    safe_ts = jnp.where(t_s > 0, t_s, 1.0)
+    q = q0 + qd * (tc - tc**2 / (2 * safe_ts))
+    return jnp.where(t_s > 0, q, jnp.broadcast_to(q0, q.shape)), t_s
+
+
+@functools.partial(jax.jit, static_argnames="config")
+def brake(problem: PlanningProblem, config: PlannerConfig) -> Fallback:
+    """Brake from ``problem.q_start`` at ``problem.qd_start`` to rest, then hold.
+
+    Uniform deceleration within ``config.limit_fraction`` of the acceleration limits, all
+    joints stopping together, sampled at ``problem.times`` and checked by ``verify``.
+
+    Returns:
+      ``Fallback`` with ``braking`` True and ``delay`` 0 (the caller adds its step).
+    """
+    q, t_s = _braking(problem, config.limit_fraction)
+    check = verify(q, problem, config)
+    return Fallback(
+        trajectory=q,
+        delay=jnp.zeros((), q.dtype),
+        braking=jnp.asarray(True),
+        safe=check.feasible,
+        stop_time=t_s,
+        check=check,
+    )
+
+
+@functools.partial(jax.jit, static_argnames="config")
+def hold_if_infeasible(
+    result: PlanResult, problem: PlanningProblem, step, config: PlannerConfig
+) -> Fallback:
+    """Paper V's wait, made physical: execute the plan if ok, else brake to rest.
+
+    Args:
+      result: the plan of ``problem``.
+      problem: the query it answered (its start state is where braking starts).
+      step: the replanning period, s: the delay added when not ok.
+      config: the planner config (substeps, risk and bound of the check).
+
+    Returns:
+      ``Fallback``. When the plan is ok it is returned unchanged with ``safe`` True; else
+      the braking trajectory, ``delay = step`` and ``safe`` from its own ``verify``.
+    """
+    ok = result.status == OK
+    b = brake(problem, config)
+    pick = lambda x, y: jnp.where(ok, x, y)  # noqa: E731
+    mine = verify(result.trajectory, problem, config)
+    return Fallback(
+        trajectory=pick(result.trajectory, b.trajectory),
+        delay=pick(0.0, jnp.asarray(step, b.trajectory.dtype)),
+        braking=~ok,
+        safe=pick(ok & mine.feasible, b.safe),
+        stop_time=pick(0.0, b.stop_time),
+        check=jax.tree_util.tree_map(pick, mine, b.check),
+    )

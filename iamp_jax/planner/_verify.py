@@ -1,0 +1,319 @@
+"""The rigorous feasibility check of one trajectory (DESIGN.md 5.7, 5.13, 5.14).
+
+What ``verify`` certifies, and under which model:
+
+- **Executed motion.** The robot moves between waypoints by linear interpolation in joint
+  space (piecewise-constant joint velocity), the motion whose finite differences
+  ``derivatives`` checks against the velocity and acceleration limits.
+- **Continuous time.** With ``PlannerConfig.substeps = n > 0`` every waypoint interval is
+  split into n sub-intervals. Each is checked once, at its midpoint, with every robot
+  sphere's radius grown by a rigorous bound on how far its centre travels within the
+  sub-interval (``Robot.swept_spheres``, derived in ``robot/_sweep.py``). The grown sphere
+  contains the moving sphere at every instant, so static clearance, self clearance and the
+  human bound hold over the whole motion, not only at check points. ``n = 0`` checks the
+  waypoints only (fast, not rigorous in between).
+- **Human model.** Each human sphere centre is Gaussian (the prediction, eqs. 8-9). Between
+  waypoints its mean moves linearly and its covariance is interpolated linearly; within a
+  sub-interval the centre's deviation from its mean is taken as fixed, so the human sphere
+  is grown by half the mean's travel over the sub-interval and checked with the midpoint's
+  covariance. No independence between spheres or pairs is assumed: the union bound holds
+  for any dependence.
+- **Risk.** ``risk="body"`` bounds P(any robot sphere touches any human sphere) at each
+  check point by ``min(1, sum_c p(c) min(1, sum_pairs P_c(pair)))``; ``risk="pair"``
+  bounds the largest single-pair eq. 7 mixture ``min(1, sum_c p(c) min(1, P_c(pair)))``.
+  Status ok requires the bound <= 1 - delta at every check point of the dynamic window.
+- **Per-pair bound.** ``bound="min"`` uses min(eq. 11's volume bound, the eigen-aligned
+  box bound) (DESIGN.md 5.13); ``"volume"`` eq. 11 alone. The ``verify_pairs`` pairs that
+  screen highest at a check point get the exact bound; every other pair enters through its
+  screened value ``log V + log N_max - d^2 / (2 ||S||_F)``, which is larger than eq. 11's
+  (so the result is never below the exhaustive evaluation of every pair).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..kernels import CovFactors, cov_factors, log_bound_pairs
+from ..kernels._collision import _LOG_2PI
+from ._problem import PlannerConfig, PlanningProblem
+
+__all__ = [
+    "Verification",
+    "CheckPoints",
+    "check_points",
+    "verify",
+    "static_distances",
+    "box_sdf",
+    "derivatives",
+    "pair_log_bounds",
+    "box_factor_fn",
+]
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Verification:
+    """What ``verify`` measured on one trajectory."""
+
+    limits_ok: jax.Array
+    """() bool: joint positions, velocities and accelerations within their limits."""
+    clearance: jax.Array
+    """() smallest static clearance over the whole motion, m (inf without obstacles)."""
+    self_clearance: jax.Array
+    """() smallest self-collision distance over the whole motion, m."""
+    bound: jax.Array
+    """(T,) per waypoint, the largest check-point bound of the intervals touching it
+    (0 outside the dynamic window)."""
+    bound_checks: jax.Array
+    """(N,) the collision bound at every check point (0 outside the window)."""
+    max_bound: jax.Array
+    """() largest bound over the dynamic window."""
+    violation: jax.Array
+    """() 0 when feasible, else a positive measure of how far from it."""
+    feasible: jax.Array
+    """() bool."""
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CheckPoints:
+    """The check points of a trajectory: robot spheres covering each sub-interval, and the
+    human sphere Gaussians at the same times."""
+
+    times: jax.Array
+    """(N,) times of the check points, s."""
+    spheres: jax.Array
+    """(N, S, 4) robot spheres, radii grown to cover each sub-interval, m."""
+    human_means: jax.Array
+    """(A, N, H, 3) human sphere centre means, m."""
+    human_covs: jax.Array
+    """(A, N, H, 3, 3) covariances, m^2."""
+    human_radii: jax.Array
+    """(N, H) human sphere radii grown by half the mean's travel in the sub-interval, m."""
+
+
+def derivatives(q, times, qd_start):
+    """Velocities (T-1, dof) and accelerations (T, dof) of q (T, dof)."""
+    dt = jnp.diff(times)
+    v = jnp.diff(q, axis=0) / dt[:, None]
+    vb = jnp.concatenate([qd_start[None], v, jnp.zeros_like(v[:1])])  # (T+1, dof)
+    dtb = jnp.concatenate([dt[:1], dt, dt[-1:]])
+    a = jnp.diff(vb, axis=0) / (0.5 * (dtb[1:] + dtb[:-1]))[:, None]
+    return v, a
+
+
+def box_sdf(points, poses, half):
+    """Signed distance of points (..., 3) to boxes (B, 4, 4), (B, 3) -> (..., B).
+
+    Written per component: under vmap XLA:CPU runs it 1.7x faster than an einsum."""
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    rel = points[..., None, :] - t  # (..., B, 3)
+    d = [
+        jnp.abs(rel[..., 0] * R[:, 0, i] + rel[..., 1] * R[:, 1, i] + rel[..., 2] * R[:, 2, i])
+        - half[:, i]
+        for i in range(3)
+    ]
+    worst = jnp.maximum(jnp.maximum(d[0], d[1]), d[2])
+    outside = jnp.sqrt(sum(jnp.maximum(x, 0.0) ** 2 for x in d) + 1e-12)
+    return jnp.where(worst > 0, outside, worst)
+
+
+def static_distances(problem: PlanningProblem, spheres):
+    """Clearances (..., R, O + B) of robot spheres (..., R, 4) to the static obstacles, m."""
+    c, r = spheres[..., :3], spheres[..., 3]
+    O = problem.obstacle_spheres
+    d_sph = (
+        jnp.sqrt(jnp.sum((c[..., None, :] - O[:, :3]) ** 2, -1) + 1e-12) - O[:, 3] - r[..., None]
+    )
+    d_box = box_sdf(c, problem.box_poses, problem.box_half) - r[..., None]
+    return jnp.concatenate([d_sph, d_box], axis=-1)
+
+
+def moving_index(robot) -> np.ndarray:
+    """Indices of the spheres that move with some joint."""
+    return np.asarray([i for i, m in enumerate(robot.sphere_moving) if m], np.int32)
+
+
+def _lerp_checks(x, n: int):
+    """Midpoints of n sub-intervals per interval of x (T, ...) -> (T-1) n points, and the
+    half extent of each sub-interval."""
+    f = (jnp.arange(n, dtype=x.dtype) + 0.5) / n
+    f = f.reshape((1, n) + (1,) * (x.ndim - 1))
+    d = (x[1:] - x[:-1])[:, None]  # (T-1, 1, ...)
+    mid = x[:-1, None] + f * d
+    half = jnp.broadcast_to(d / (2 * n), mid.shape)
+    return mid.reshape((-1,) + x.shape[1:]), half.reshape((-1,) + x.shape[1:])
+
+
+def check_points(q, problem: PlanningProblem, config: PlannerConfig) -> CheckPoints:
+    """Robot spheres and human Gaussians at the check points of q (T, dof)."""
+    h = problem.human
+    n = config.substeps
+    covs = h.full_covs()
+    H = h.radii.shape[0]
+    if n == 0:
+        spheres = jax.vmap(problem.robot.spheres)(q)
+        T = q.shape[0]
+        return CheckPoints(
+            times=problem.times,
+            spheres=spheres,
+            human_means=h.means,
+            human_covs=covs,
+            human_radii=jnp.broadcast_to(h.radii, (T, H)),
+        )
+    q_mid, dq = _lerp_checks(q, n)
+    levers = problem.robot.lever_arms()
+    spheres = jax.vmap(lambda a, b: problem.robot.swept_spheres(a, b, levers))(q_mid, dq)
+    t_mid, _ = _lerp_checks(problem.times, n)
+    m_mid, m_half = jax.vmap(lambda m: _lerp_checks(m, n))(h.means)  # (A, N, H, 3)
+    c_mid, _ = jax.vmap(lambda c: _lerp_checks(c, n))(covs)
+    grow = jnp.max(jnp.sqrt(jnp.sum(m_half**2, -1) + 1e-30), axis=0)  # (N, H)
+    return CheckPoints(
+        times=t_mid, spheres=spheres, human_means=m_mid, human_covs=c_mid,
+        human_radii=h.radii + grow,
+    )  # fmt: skip
+
+
+def box_factor_fn(config: PlannerConfig):
+    """The box-bound factorisation and kernel for ``config.bound``, or None for "volume"."""
+    if config.bound == "volume":
+        return None
+    from ..kernels import box_factors, log_box_bound_pairs
+
+    return box_factors, log_box_bound_pairs
+
+
+def pair_log_bounds(mu, vol: CovFactors, box, center, radius, config: PlannerConfig, iters):
+    """Per-hypothesis log bound (A, ...) of pairs: eq. 11's volume bound, or its minimum
+    with the box bound. mu (A, ..., 3); vol / box factors (A, ...); center (..., 3);
+    radius (...,)."""
+    lb = log_bound_pairs(mu, vol, center[None], radius[None], iters=iters)
+    fns = box_factor_fn(config)
+    if fns is not None:
+        lb = jnp.minimum(lb, fns[1](mu, box, center[None], radius[None]))
+    return lb
+
+
+def _screen(mu, vol: CovFactors, center, radius):
+    """Per-hypothesis screened log bound (A, N, R, H) >= eq. 11's log bound.
+
+    Every point of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
+    ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``."""
+    log_n = -1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(vol.det, 1e-30))  # (A, N, H)
+    log_n = jnp.where(vol.det > 0, log_n, jnp.inf)
+    dist = jnp.sqrt(jnp.sum((mu[:, :, None] - center[None, :, :, None]) ** 2, -1) + 1e-12)
+    d = jnp.maximum(dist - radius[None], 0.0)  # (A, N, R, H)
+    log_v = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(radius)  # (N, R, H)
+    return log_v[None] + log_n[:, :, None] - (0.5 / vol.fro)[:, :, None] * d**2
+
+
+def _take_pairs(x, hi):
+    """Gather human-sphere data x (A, N, H, ...) at pair indices hi (N, k)."""
+    idx = hi.reshape((1,) + hi.shape + (1,) * (x.ndim - 3))
+    return jnp.take_along_axis(x, idx, axis=2)
+
+
+def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig, moving):
+    """(N,) collision bound at each check point (``config.risk``; module docstring)."""
+    h = problem.human
+    w = h.weights
+    S = cp.spheres[:, moving]  # (N, R, 4)
+    N, R = S.shape[:2]
+    H = cp.human_radii.shape[1]
+    vol = cov_factors(cp.human_covs)  # entries (A, N, H)
+    radius = S[:, :, None, 3] + cp.human_radii[:, None, :]  # (N, R, H)
+    screen = _screen(cp.human_means, vol, S[..., :3], radius)  # (A, N, R, H)
+    screen = screen.reshape(screen.shape[0], N, R * H)
+    logw = jnp.log(jnp.maximum(w, 1e-30))[:, None, None]
+    k = min(config.verify_pairs, R * H)
+    mix_screen = jax.nn.logsumexp(screen + logw, axis=0)  # (N, R H) ranks the pairs
+    idx = jax.lax.top_k(mix_screen, k)[1]  # (N, k)
+    ri, hi = idx // H, idx % H
+    fns = box_factor_fn(config)
+    box = None if fns is None else fns[0](cp.human_covs)
+    gather = lambda tree: jax.tree_util.tree_map(lambda x: _take_pairs(x, hi), tree)  # noqa: E731
+    mu_k = gather(cp.human_means)  # (A, N, k, 3)
+    vol_k, box_k = gather(vol), (None if box is None else gather(box))
+    o_k = jnp.take_along_axis(S, ri[..., None], axis=1)  # (N, k, 4)
+    r_k = jnp.take_along_axis(radius.reshape(N, R * H), idx, axis=1)  # (N, k)
+    lb = pair_log_bounds(mu_k, vol_k, box_k, o_k[..., :3], r_k, config, config.verify_iters)
+    exact = jnp.exp(jnp.minimum(lb, 0.0))  # (A, N, k), each hypothesis clipped at 1
+    chosen = jnp.zeros((N, R * H), bool).at[jnp.arange(N)[:, None], idx].set(True)
+    rest = jnp.where(chosen[None], 0.0, jnp.exp(jnp.minimum(screen, 0.0)))  # (A, N, R H)
+    wa = w[:, None, None]
+    if config.risk == "body":
+        per_a = jnp.minimum(jnp.sum(exact, -1) + jnp.sum(rest, -1), 1.0)  # (A, N)
+        b = jnp.sum(w[:, None] * per_a, axis=0)
+    else:
+        b = jnp.maximum(
+            jnp.max(jnp.sum(wa * exact, 0), -1, initial=0.0),
+            jnp.max(jnp.sum(wa * rest, 0), -1, initial=0.0),
+        )
+    b = jnp.minimum(b, 1.0)
+    return jnp.where(jnp.sum(w) > 0, b, 0.0)
+
+
+def verify(q, problem: PlanningProblem, config: PlannerConfig) -> Verification:
+    """Feasibility of one trajectory q (T, dof), rigorous under the module's model.
+
+    Feasible means: joint limits hold; static and self clearance >= 0 over the whole
+    executed motion (every sub-interval, ``config.substeps``); and the collision bound
+    (``config.risk``, ``config.bound``) <= 1 - delta at every check point of the dynamic
+    window.
+    """
+    rob = problem.robot
+    v, a = derivatives(q, problem.times, problem.qd_start)
+    ex_q = jnp.maximum(jnp.max(q - rob.q_limits[:, 1]), jnp.max(rob.q_limits[:, 0] - q))  # rad
+    ex_v = jnp.max(jnp.abs(v) / rob.v_limits) - 1.0
+    ex_a = jnp.max(jnp.abs(a) / rob.a_limits) - 1.0
+    limits_ok = (ex_q <= 1e-5) & (ex_v <= 1e-3) & (ex_a <= 1e-3)
+    cp = check_points(q, problem, config)
+    moving = moving_index(rob)
+    clearance = jnp.min(static_distances(problem, cp.spheres[:, moving]), initial=jnp.inf)
+    self_clear = jnp.min(rob.self_distances(cp.spheres), initial=jnp.inf)
+    win = config.check_window()
+    b_win = human_bound(_window(cp, win), problem, config, moving)
+    b_all = jnp.zeros(config.n_checks, b_win.dtype).at[win].set(b_win)
+    max_bound = jnp.max(b_win, initial=0.0)
+    limit = 1.0 - problem.delta
+    violation = (
+        jnp.maximum(ex_q, 0.0)
+        + jnp.maximum(ex_v, 0.0)
+        + jnp.maximum(ex_a, 0.0)
+        + jnp.maximum(-clearance, 0.0) * 10
+        + jnp.maximum(-self_clear, 0.0) * 10
+        + jnp.maximum(max_bound - limit, 0.0) / limit
+    )
+    feasible = limits_ok & (clearance >= 0) & (self_clear >= 0) & (max_bound <= limit)
+    return Verification(
+        limits_ok=limits_ok,
+        clearance=clearance,
+        self_clearance=self_clear,
+        bound=_per_waypoint(b_all, config),
+        bound_checks=b_all,
+        max_bound=max_bound,
+        violation=violation,
+        feasible=feasible,
+    )
+
+
+def _window(cp: CheckPoints, win) -> CheckPoints:
+    return CheckPoints(
+        times=cp.times[win], spheres=cp.spheres[win], human_means=cp.human_means[:, win],
+        human_covs=cp.human_covs[:, win], human_radii=cp.human_radii[win],
+    )  # fmt: skip
+
+
+def _per_waypoint(b, config: PlannerConfig):
+    """(T,) from check-point bounds (N,): each waypoint takes the largest bound of the
+    sub-intervals that touch it."""
+    n = config.substeps
+    if not n:
+        return b
+    per_int = jnp.max(b.reshape(-1, n), axis=1)  # (T-1,)
+    z = jnp.zeros(1, b.dtype)
+    return jnp.maximum(jnp.concatenate([per_int, z]), jnp.concatenate([z, per_int]))

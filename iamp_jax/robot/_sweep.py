@@ -1,0 +1,135 @@
+"""Rigorous bounds on how far collision spheres move along a joint-space segment.
+
+The planner executes waypoints by linear interpolation in joint space, and checks the
+motion at a finite set of points (DESIGN.md 5.14). Between two check points every sphere
+centre must be covered, so each sphere's radius is grown by a bound on how far its centre
+can travel from the check point. This module derives and computes that bound.
+
+**Lever arms.** Let sphere s sit on link l, and let joint j (revolute, axis through the
+anchor point a_j) be an ancestor of l. Turning joint j by dq_j moves the centre c along a
+circle about the axis, by at most ``|dq_j| d_sj`` with ``d_sj`` the distance from c to the
+axis. That distance is at most ``||c - a_j||``, and by the triangle inequality along the
+chain from link i (driven by j) to link l:
+
+    ||c - a_j|| <= ||anchor_i|| + sum_{k on the path, k != i} step_k + ||c_local||,
+    step_k = ||t_k|| + 2 ||anchor_k||,
+
+where ``t_k`` is link k's fixed translation in its parent and the ``2 ||anchor_k||`` term
+covers the shift of a joint rotating about an off-origin anchor. None of these depends on
+q: ``L_sj`` (``lever_arms``) bounds ``d_sj`` over every configuration (0 when j does not
+move s).
+
+**Sweep bound.** Along the path ``q(tau) = q + tau dq``, ``|tau| <= 1``, the centre's speed is
+at most ``sum_j |dq_j| d_sj(tau)``, so it moves at most ``sum_j |dq_j| max_tau d_sj(tau)``.
+Turning joint j itself does not change ``d_sj``; only joints k after j on the chain move c
+relative to j's axis, by at most ``sum_k |dq_k| L_sk``. Hence
+
+    ||c(q + tau dq) - c(q)|| <= sum_j |dq_j| min(L_sj, d_sj(q) + sum_{k after j} |dq_k| L_sk),
+
+with ``d_sj(q)`` the exact distance at q (from FK). The test compares it with dense
+sampling of the segment.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["lever_arms", "joint_axes", "sweep_bound", "after_matrix"]
+
+
+def _driven_link(robot) -> list[int]:
+    """Link index driven by each joint."""
+    out = [-1] * robot.dof
+    for i, j in enumerate(robot.joint_of):
+        if j >= 0:
+            out[j] = i
+    return out
+
+
+def _ancestors(robot, link: int) -> list[int]:
+    """Links from ``link`` up to the root, inclusive."""
+    out = []
+    while link >= 0:
+        out.append(link)
+        link = robot.parents[link]
+    return out
+
+
+def after_matrix(robot) -> np.ndarray:
+    """(dof, dof) static 0/1: ``[j, k] = 1`` when joint k's link descends strictly from
+    joint j's link (k moves the subtree's points relative to j's axis)."""
+    drive = _driven_link(robot)
+    M = np.zeros((robot.dof, robot.dof), np.float32)
+    for k in range(robot.dof):
+        up = _ancestors(robot, drive[k])[1:]
+        for j in range(robot.dof):
+            if drive[j] in up:
+                M[j, k] = 1.0
+    return M
+
+
+def lever_arms(robot) -> jnp.ndarray:
+    """(S, dof) ``L_sj``: a configuration-independent bound on the distance from sphere s's
+    centre to joint j's axis (0 when joint j does not move sphere s), m.
+
+    Computed from the robot's (traced) link transforms, anchors and sphere offsets.
+    """
+    dtype = robot.local.dtype
+    t_norm = jnp.linalg.norm(robot.local[:, :3, 3], axis=-1)  # (L,)
+    a_norm = jnp.linalg.norm(robot.anchor, axis=-1)  # (L,)
+    has_joint = jnp.asarray([j >= 0 for j in robot.joint_of], dtype)
+    step = t_norm + 2.0 * a_norm * has_joint  # (L,) bound on ||p_k - p_parent(k)||
+    c_norm = jnp.linalg.norm(robot.sphere_local, axis=-1)  # (S,)
+    drive = _driven_link(robot)
+    cols = []
+    for j in range(robot.dof):
+        rows = []
+        for s, link in enumerate(robot.sphere_link):
+            up = _ancestors(robot, link)
+            if drive[j] not in up:
+                rows.append(jnp.zeros((), dtype))
+                continue
+            path = up[: up.index(drive[j])]  # links below i on the way to the sphere's link
+            total = c_norm[s] + a_norm[drive[j]]
+            for k in path:
+                total = total + step[k]
+            rows.append(total)
+        cols.append(jnp.stack(rows) if rows else jnp.zeros((0,), dtype))
+    return jnp.stack(cols, axis=1) if cols else jnp.zeros((robot.n_spheres, 0), dtype)
+
+
+def joint_axes(robot, Rs, ps):
+    """World axis directions (dof, 3) and anchor points (dof, 3) from FK frames."""
+    drive = _driven_link(robot)
+    dtype = Rs[0].dtype
+    dirs, pts = [], []
+    for j in range(robot.dof):
+        i = drive[j]
+        R = Rs[i]
+        ax, an = robot.axis[i].astype(dtype), robot.anchor[i].astype(dtype)
+        dirs.append(R[:, 0] * ax[0] + R[:, 1] * ax[1] + R[:, 2] * ax[2])
+        pts.append(ps[i] + R[:, 0] * an[0] + R[:, 1] * an[1] + R[:, 2] * an[2])
+    return jnp.stack(dirs), jnp.stack(pts)
+
+
+def sweep_bound(robot, centres, axes, points, dq, levers=None):
+    """(S,) bound on ``||c_s(q + tau dq) - c_s(q)||`` over ``|tau| <= 1`` (module docstring).
+
+    Args:
+      robot: the arm.
+      centres: (S, 3) sphere centres at q, m.
+      axes, points: (dof, 3) joint axes and anchor points at q (``joint_axes``).
+      dq: (dof,) half-extent of the segment, rad.
+      levers: optional (S, dof) ``lever_arms(robot)`` (computed when None).
+    """
+    L = lever_arms(robot) if levers is None else levers
+    adq = jnp.abs(dq)
+    rel = centres[:, None, :] - points[None]  # (S, dof, 3)
+    along = jnp.sum(rel * axes[None], -1, keepdims=True)
+    perp = rel - along * axes[None]
+    d = jnp.sqrt(jnp.sum(perp**2, -1) + 1e-12)  # (S, dof) exact distance to each axis
+    after = jnp.asarray(after_matrix(robot), L.dtype)  # (dof, dof)
+    drift = (L * adq[None]) @ after.T  # (S, dof): sum_k after[j, k] |dq_k| L_sk
+    arm = jnp.minimum(L, d + drift)
+    return jnp.sum(adq[None] * arm * (L > 0), axis=1)

@@ -1,0 +1,196 @@
+"""What status ok guarantees: the whole body, in continuous time, with numbers that agree.
+
+Monte Carlo on random scenarios (not the crossing problem), a case that separates the body
+check from the per-pair check, a fast motion that only the continuous check catches, the
+sweep bound against dense sampling, agreement with the kernels, and the braking fallback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import iamp_jax as iamp
+from iamp_jax import kernels
+from iamp_jax.planner import (
+    PlannerConfig,
+    PlanningProblem,
+    brake,
+    check_points,
+    hold_if_infeasible,
+    monte_carlo_collision,
+    random_problem,
+    static_human,
+)
+from iamp_jax.planner import verify as _verify_eager
+
+verify = jax.jit(_verify_eager, static_argnames="config")
+
+
+def _moving(robot):
+    return np.asarray(robot.sphere_moving)
+
+
+@pytest.mark.parametrize("robot_name", ["iiwa14", "fetch_arm"])
+def test_sweep_bound_covers_dense_sampling(robot_name):
+    robot = getattr(iamp.robot, robot_name)()
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(robot.q_limits).T
+    f = jax.jit(jax.vmap(robot.spheres))
+    sw = jax.jit(robot.swept_spheres)
+    L = np.asarray(robot.lever_arms())
+    taus = np.linspace(-1, 1, 201)
+    for it in range(40):
+        q = rng.uniform(lo, hi)
+        dq = rng.normal(0, 0.3 if it % 2 else 0.05, robot.dof)
+        S = np.asarray(f(jnp.asarray(q + taus[:, None] * dq, jnp.float32)))
+        travel = np.max(np.linalg.norm(S[:, :, :3] - S[100, :, :3], axis=-1), axis=0)
+        grown = np.asarray(sw(jnp.asarray(q, jnp.float32), jnp.asarray(dq, jnp.float32)))
+        bound = grown[:, 3] - np.asarray(robot.sphere_radius)
+        assert np.all(travel <= bound + 1e-5)
+        np.testing.assert_allclose(grown[:, :3], S[100, :, :3], atol=1e-5)
+    # static lever arms bound the distance to every axis at random configurations
+    assert np.all(L >= 0) and np.all(L[~_moving(robot)] == 0)
+
+
+def _held(robot, q, T):
+    return np.broadcast_to(np.asarray(q, np.float32), (T, robot.dof))
+
+
+def test_body_check_fails_where_every_pair_passes():
+    """Six human spheres, each alone well under 1 - delta against the arm, together over."""
+    robot = iamp.robot.iiwa14()
+    T, q = 3, np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+    S = np.asarray(robot.spheres(jnp.asarray(q, jnp.float32)))[_moving(robot)]
+    # human spheres 14 cm beyond contact along +y from six robot spheres (the arm lies
+    # in the xz plane at this q)
+    pick = np.linspace(3, len(S) - 1, 6).astype(int)
+    centres = S[pick, :3] + np.array([0.0, 1.0, 0.0]) * (S[pick, 3:4] + 0.05 + 0.14)
+    human = static_human(centres, 0.03, 0.05, T)
+    p = PlanningProblem.create(robot, q, q, n_waypoints=T, human=human, delta=0.95)
+    traj = jnp.asarray(_held(robot, q, T))
+    by = {r: verify(traj, p, PlannerConfig(n_waypoints=T, risk=r)) for r in ("pair", "body")}
+    assert float(by["pair"].max_bound) <= 0.05 < float(by["body"].max_bound)
+    assert bool(by["pair"].feasible) and not bool(by["body"].feasible)
+
+
+def test_fast_motion_caught_only_in_continuous_time():
+    """Joint 1 swings 1.2 rad per waypoint interval; an obstacle sits where the arm passes
+    half-way between two waypoints."""
+    robot = iamp.robot.iiwa14()
+    base = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+    qs = np.stack([base + [a, 0, 0, 0, 0, 0, 0] for a in (-1.2, 0.0, 1.2)])
+    mid = base + [-0.6, 0, 0, 0, 0, 0, 0]
+    flange = np.asarray(robot.flange(jnp.asarray(mid, jnp.float32)))[:3, 3]
+    for kind in ("static", "human"):
+        if kind == "static":
+            kw = dict(obstacle_spheres=[[*flange, 0.04]])
+        else:
+            kw = dict(human=static_human(flange[None], 0.01, 0.04, 3), delta=0.95)
+        p = PlanningProblem.create(robot, qs[0], qs[-1], n_waypoints=3, duration=20.0, **kw)
+        p = p.replace(weights=p.weights)
+        traj = jnp.asarray(qs, jnp.float32)
+        way = verify(traj, p, PlannerConfig(n_waypoints=3, substeps=0))
+        cont = verify(traj, p, PlannerConfig(n_waypoints=3, substeps=4))
+        assert bool(way.feasible) and not bool(cont.feasible), kind
+
+
+def _scenario(robot, rng, T, n_actions=2, H=4):
+    return random_problem(
+        robot, int(rng.integers(1 << 30)), n_waypoints=T, n_actions=n_actions, n_spheres=H
+    )
+
+
+@pytest.mark.parametrize("robot_name", ["iiwa14", "fetch_arm"])
+def test_monte_carlo_whole_body_continuous(robot_name):
+    """Every status-ok plan: P(any robot sphere touches any human sphere) <= 1 - delta (+3
+    SE) at every waypoint and at 10 points between each pair, with 100k samples."""
+    robot = getattr(iamp.robot, robot_name)()
+    T = 6
+    cfg = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=40)
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(3):
+        p = _scenario(robot, rng, T)
+        res = iamp.plan(p, config=cfg)
+        if not res.ok:
+            continue
+        checked += 1
+        times = np.asarray(p.times)
+        ts = np.unique(np.concatenate([np.linspace(a, b, 12) for a, b in zip(times, times[1:])]))
+        P, se = monte_carlo_collision(p, res.trajectory, ts, n_samples=100_000, seed=checked)
+        limit = 1 - float(p.delta)
+        assert np.all(P <= limit + 3 * se)
+        assert float(res.max_bound) <= limit
+    assert checked >= 2
+
+
+def _exhaustive(cp, problem, moving, risk, method):
+    """Every pair with the kernels, at every check point."""
+    h = problem.human
+
+    def one(spheres, means, covs, radii):
+        args = (spheres[moving], h.weights, means, covs, radii)
+        if risk == "body":
+            return kernels.body_collision_bound(*args, method=method)
+        return jnp.max(kernels.collision_bound_matrix(*args, method=method))
+
+    fn = jax.jit(jax.vmap(one, in_axes=(0, 1, 1, 0)))
+    return np.asarray(fn(cp.spheres, cp.human_means, cp.human_covs, cp.human_radii))
+
+
+@pytest.mark.parametrize("risk", ["body", "pair"])
+@pytest.mark.parametrize("substeps", [0, 2])
+def test_verify_never_below_exhaustive_and_equal_when_all_pairs_exact(risk, substeps):
+    robot = iamp.robot.iiwa14()
+    T = 6
+    rng = np.random.default_rng(3)
+    moving = _moving(robot)
+    for _trial in range(2):
+        p = _scenario(robot, rng, T, n_actions=3, H=3)
+        traj = jnp.asarray(np.linspace(p.q_start, p.q_goal, T))
+        cfg = PlannerConfig(n_waypoints=T, risk=risk, substeps=substeps, verify_pairs=4)
+        cp = jax.jit(check_points, static_argnames="config")(traj, p, cfg)
+        truth = _exhaustive(cp, p, moving, risk, "min")
+        got = np.asarray(verify(traj, p, cfg).bound_checks)
+        assert np.all(got >= truth * (1 - 1e-4) - 1e-12)
+        every = dataclasses.replace(cfg, verify_pairs=int(moving.sum()) * 3)
+        got = np.asarray(verify(traj, p, every).bound_checks)
+        np.testing.assert_allclose(got, truth, rtol=2e-4, atol=1e-12)
+        assert float(verify(traj, p, every).max_bound) == pytest.approx(truth.max(), rel=2e-4)
+
+
+def test_min_bound_no_looser_than_volume():
+    robot = iamp.robot.iiwa14()
+    p = _scenario(robot, np.random.default_rng(5), 6)
+    traj = jnp.asarray(np.linspace(p.q_start, p.q_goal, 6))
+    vol = verify(traj, p, PlannerConfig(n_waypoints=6, bound="volume"))
+    mn = verify(traj, p, PlannerConfig(n_waypoints=6, bound="min"))
+    assert np.all(np.asarray(mn.bound_checks) <= np.asarray(vol.bound_checks) * (1 + 1e-5))
+
+
+def test_braking_within_limits_and_reports_unsafe():
+    robot = iamp.robot.iiwa14()
+    T = 12
+    cfg = PlannerConfig(n_waypoints=T)
+    q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+    qd = np.array([1.2, -0.8, 0.5, 0.9, 0.0, 0.0, 1.0])
+    p = PlanningProblem.create(robot, q0, q0, n_waypoints=T, duration=1.5, qd_start=qd)
+    b = brake(p, cfg)
+    q = np.asarray(b.trajectory)
+    a_max = np.asarray(robot.a_limits)
+    assert bool(b.check.limits_ok) and bool(b.safe)
+    np.testing.assert_allclose(q[-1], q[-2], atol=1e-6)  # at rest
+    assert float(b.stop_time) == pytest.approx(np.max(np.abs(qd) / (0.9 * a_max)), rel=1e-5)
+    # the stop point is where uniform deceleration ends: q0 + qd t_s / 2
+    np.testing.assert_allclose(q[-1], q0 + qd * float(b.stop_time) / 2, atol=1e-5)
+    # a person right where the arm is: even braking is not safe, and the result says so
+    S = np.asarray(robot.spheres(jnp.asarray(q[-1], jnp.float32)))[_moving(robot)]
+    unsafe = p.replace(human=static_human(S[-3:, :3], 0.02, 0.06, T))
+    res = iamp.plan(unsafe, config=dataclasses.replace(cfg, n_starts=4, n_iters=10))
+    fb = hold_if_infeasible(res, unsafe, 0.5, dataclasses.replace(cfg, n_starts=4, n_iters=10))
+    assert not res.ok and bool(fb.braking) and not bool(fb.safe) and float(fb.delay) == 0.5
