@@ -35,7 +35,7 @@ def _step(starts: int, iters: int = 100, T: int = 24):
 
 
 def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
-    """Success rate of the first n starts over seeds, and 1 - (1 - p)^(n - 1)."""
+    """Success rate of the first n random starts over seeds, and 1 - (1 - p)^n."""
     cfg = PlannerConfig(n_waypoints=16, n_starts=max_starts, n_iters=iters)
     F = np.array(
         [
@@ -43,10 +43,11 @@ def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
             for s in range(n_seeds)
         ]
     )
-    ns = np.arange(1, max_starts + 1)
+    F = F[:, 1:]  # the random-milestone starts (start 0, the straight line, is deterministic)
+    ns = np.arange(1, max_starts)
     rate = np.array([F[:, :n].any(1).mean() for n in ns])
-    p = float(F[:, 1:].mean())
-    pred = 1 - (1 - p) ** (ns - 1)
+    p = float(F.mean())
+    pred = 1 - (1 - p) ** ns
     try:
         import matplotlib
 
@@ -55,8 +56,8 @@ def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
 
         fig, ax = plt.subplots(figsize=(5, 3.2))
         ax.plot(ns, rate, "o-", label=f"measured ({n_seeds} seeds)")
-        ax.plot(ns, pred, "--", label=f"1 - (1 - p)^(n-1), p = {p:.2f}")
-        ax.set_xlabel("n_starts (start 0 = straight line)")
+        ax.plot(ns, pred, "--", label=f"1 - (1 - p)^n, p = {p:.2f}")
+        ax.set_xlabel("random starts n")
         ax.set_ylabel("P(feasible plan)")
         ax.set_title("Theorem 2 on the crossing problem")
         ax.legend()

@@ -10,7 +10,9 @@ Five stages, each reporting its compile and run time separately:
    held-out subject (hand MHD at 1 s, next-action probability, latency).
 6. The planner: at several moments of a held-out demonstration, the prediction becomes
    human sphere Gaussians (eqs. 8-9) and the iiwa14 plans a sweep across its side of the
-   table (start and goal by IK) with delta = 0.95; the straight line is checked too.
+   table (start and goal by IK) with delta = 0.95 on the whole-body, continuous-time bound;
+   when no start is feasible it brakes, and the braking is checked too; so is the
+   straight line.
 The MDP task planner and the simulator join the demo with their issues.
 """
 
@@ -54,7 +56,7 @@ def _plan_stage(pred, test, quick: bool) -> dict:
 
     arm = robot.iiwa14()
     ends = robot.ik(
-        arm, np.array([[0.3, 0.4, 0.2], [0.3, -0.4, 0.2]]), q_init=[0, 0.9, 0, -1.4, 0, 0.8, 0]
+        arm, np.array([[0.1, 0.55, 0.3], [0.1, -0.55, 0.3]]), q_init=[0, 0.9, 0, -1.4, 0, 0.8, 0]
     )
     if not bool(np.all(ends.success)):
         raise RuntimeError("IK failed for the demo's start and goal.")
@@ -72,7 +74,7 @@ def _plan_stage(pred, test, quick: bool) -> dict:
     moments = [
         s for s in range(2 * n_p, d.n_frames - n_f, 25) if d.valid[s - n_p + 1 : s + 1].any(0).all()
     ][: 3 if quick else 8]
-    runs, ok, worst, line_worst, compile_s = [], 0, 0.0, 0.0, 0.0
+    runs, ok, worst, line_worst, compile_s, brake_safe = [], 0, 0.0, 0.0, 0.0, 0
     for k, s in enumerate(moments):
         w = slice(s - n_p + 1, s + 1)
         hp = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
@@ -93,11 +95,14 @@ def _plan_stage(pred, test, quick: bool) -> dict:
         ok += res.ok
         if res.ok:
             worst = max(worst, float(res.max_bound))
+        else:  # no start is feasible: brake to rest, itself checked
+            brake_safe += bool(planner.hold_if_infeasible(res, prob, 0.5, cfg).safe)
         line = planner.initial_trajectories(prob, cfg)[0]
         line_worst = max(line_worst, float(planner.verify(line, prob, cfg).max_bound))
     return dict(
         steps=len(moments),
         ok=int(ok),
+        braking_safe=int(brake_safe),
         delta=delta,
         max_bound=worst,
         line_bound=line_worst,
@@ -221,7 +226,8 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
     pl = results["planner"]
     print(
         f"{'plan':<18}{pl['compile_s']:>10.2f}{pl['run_ms']:>10.2f}  iiwa14 around the predicted "
-        f"person: {pl['ok']}/{pl['steps']} steps ok (else hold), max bound "
+        f"person: {pl['ok']}/{pl['steps']} steps ok (else brake: "
+        f"{pl['braking_safe']}/{pl['steps'] - pl['ok']} safe), body bound "
         f"{pl['max_bound']:.3g} <= {1 - pl['delta']:.2f}; straight line {pl['line_bound']:.3g}"
     )
     return results
