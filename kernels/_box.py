@@ -62,6 +62,7 @@ from ._collision import (
     _entries,
     _log_bound,
     _pair_bounds,
+    _prepare_raw,
     _x_max_and_maha,
     check_method,
     cov_factors,
@@ -201,14 +202,7 @@ def log_box_bound_pairs(mu, factors: BoxFactors, center, radius):
 
 def _inputs(mu, cov, center, radius):
     """Validated float arrays of one dtype (radius checked >= 0 when concrete)."""
-    mu, cov = as_float(mu, "mu"), as_float(cov, "cov")
-    center, radius = as_float(center, "center"), as_float(radius, "radius")
-    dtype = jnp.result_type(mu, center, radius)
-    mu, center, radius, cov = (a.astype(dtype) for a in (mu, center, radius, cov))
-    if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
-        raise ValueError(
-            f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
-        )
+    mu, cov, center, radius = _prepare_raw(mu, cov, center, radius)
     if is_concrete(radius) and np.any(np.asarray(radius) < 0):
         raise ValueError(
             "radius must be >= 0 (the sum of the two sphere radii, m); got "

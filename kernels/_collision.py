@@ -189,14 +189,8 @@ def _log_bound(maha, f: CovFactors, radius):
 
 
 def _prepare(mu, cov, center, radius):
-    mu, cov = as_float(mu, "mu"), as_float(cov, "cov")
-    center, radius = as_float(center, "center"), as_float(radius, "radius")
-    dtype = jnp.result_type(mu, center, radius)
-    mu, center, radius, cov = (a.astype(dtype) for a in (mu, center, radius, cov))
-    if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
-        raise ValueError(
-            f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
-        )
+    """As ``_prepare_raw``, with the covariance replaced by its ``cov_factors``."""
+    mu, cov, center, radius = _prepare_raw(mu, cov, center, radius)
     return mu, cov_factors(cov), center, radius
 
 
@@ -353,7 +347,7 @@ def mixture_collision_bound(
 
 
 def _prepare_raw(mu, cov, center, radius):
-    """As ``_prepare`` but returning the covariance itself, not its factors."""
+    """Validated float arrays of one dtype; mu and center must end in a 3-vector."""
     mu, cov = as_float(mu, "mu"), as_float(cov, "cov")
     center, radius = as_float(center, "center"), as_float(radius, "radius")
     dtype = jnp.result_type(mu, center, radius)
