@@ -27,14 +27,15 @@ import jax
 import jax.numpy as jnp
 
 from ..kernels import CovFactors
-from ..kernels._collision import _LOG_2PI
 from ._problem import PlannerConfig, PlanningProblem
 from ._verify import (
-    box_factor_fn,
     derivatives,
+    log_peak,
     moving_index,
+    pair_factors,
     pair_log_bounds,
     static_distances,
+    take_pairs,
 )
 
 __all__ = [
@@ -66,11 +67,7 @@ class PairData:
 
 def human_factors(problem: PlanningProblem, config: PlannerConfig):
     """(vol, box) factors of the window's human covariances, entries (A, Tw, H)."""
-    from ..kernels import cov_factors
-
-    covs = problem.human.full_covs()[:, config.window_slice]
-    fns = box_factor_fn(config)
-    return cov_factors(covs), (None if fns is None else fns[0](covs))
+    return pair_factors(problem.human.full_covs()[:, config.window_slice], config)
 
 
 def _screen_terms(problem: PlanningProblem, spheres_w, factors: CovFactors):
@@ -79,8 +76,7 @@ def _screen_terms(problem: PlanningProblem, spheres_w, factors: CovFactors):
     and ``log V + log A`` (Tw, R, H)."""
     h = problem.human
     logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
-    c = logw - 1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(factors.det, 1e-30))
-    c = jnp.where(factors.det > 0, c, jnp.inf)
+    c = logw + log_peak(factors)
     r = spheres_w[:, :, 3:4] + h.radii
     log_vol = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(r) + jnp.log(float(h.weights.shape[0]))
     return c, 0.5 / factors.fro, r, log_vol
@@ -110,10 +106,7 @@ def select_pairs(problem: PlanningProblem, screen, means_w, factors, k: int) -> 
     H = problem.human.radii.shape[0]
     idx = jax.lax.top_k(screen.reshape(screen.shape[0], -1), k)[1]
     ri, hi = idx // H, idx % H
-
-    def take(x):  # (A, Tw, H, ...) -> (A, Tw, k, ...)
-        return jnp.take_along_axis(x, hi.reshape((1,) + hi.shape + (1,) * (x.ndim - 3)), 2)
-
+    take = lambda x: take_pairs(x, hi)  # noqa: E731
     vol, box = factors
     return PairData(
         robot_index=ri,

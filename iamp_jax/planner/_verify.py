@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..kernels import CovFactors, cov_factors, log_bound_pairs
+from ..kernels import CovFactors, box_factors, cov_factors, log_bound_pairs, log_box_bound_pairs
 from ..kernels._collision import _LOG_2PI
 from ._problem import PlannerConfig, PlanningProblem
 
@@ -50,7 +50,9 @@ __all__ = [
     "box_sdf",
     "derivatives",
     "pair_log_bounds",
-    "box_factor_fn",
+    "pair_factors",
+    "log_peak",
+    "take_pairs",
 ]
 
 
@@ -178,13 +180,10 @@ def check_points(q, problem: PlanningProblem, config: PlannerConfig) -> CheckPoi
     )  # fmt: skip
 
 
-def box_factor_fn(config: PlannerConfig):
-    """The box-bound factorisation and kernel for ``config.bound``, or None for "volume"."""
-    if config.bound == "volume":
-        return None
-    from ..kernels import box_factors, log_box_bound_pairs
-
-    return box_factors, log_box_bound_pairs
+def pair_factors(covs, config: PlannerConfig):
+    """``(vol, box)``: ``cov_factors`` and, unless ``config.bound == "volume"``,
+    ``box_factors`` of covariances (..., 3, 3) (box is None otherwise)."""
+    return cov_factors(covs), (None if config.bound == "volume" else box_factors(covs))
 
 
 def pair_log_bounds(mu, vol: CovFactors, box, center, radius, config: PlannerConfig, iters):
@@ -192,10 +191,23 @@ def pair_log_bounds(mu, vol: CovFactors, box, center, radius, config: PlannerCon
     with the box bound. mu (A, ..., 3); vol / box factors (A, ...); center (..., 3);
     radius (...,)."""
     lb = log_bound_pairs(mu, vol, center[None], radius[None], iters=iters)
-    fns = box_factor_fn(config)
-    if fns is not None:
-        lb = jnp.minimum(lb, fns[1](mu, box, center[None], radius[None]))
+    if box is not None:
+        lb = jnp.minimum(lb, log_box_bound_pairs(mu, box, center[None], radius[None]))
     return lb
+
+
+def log_peak(vol: CovFactors):
+    """log of the Gaussian's peak density ``N_max = (2 pi)^-1.5 det(S)^-0.5`` (...,), from
+    ``cov_factors``; +inf for singular S (so every screen built on it stays an upper
+    bound)."""
+    log_n = -1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(vol.det, 1e-30))
+    return jnp.where(vol.det > 0, log_n, jnp.inf)
+
+
+def take_pairs(x, hi):
+    """Gather human-sphere data x (A, N, H, ...) at pair indices hi (N, k) -> (A, N, k, ...)."""
+    idx = hi.reshape((1,) + hi.shape + (1,) * (x.ndim - 3))
+    return jnp.take_along_axis(x, idx, axis=2)
 
 
 def _screen(mu, vol: CovFactors, center, radius):
@@ -203,18 +215,11 @@ def _screen(mu, vol: CovFactors, center, radius):
 
     Every point of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
     ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``."""
-    log_n = -1.5 * _LOG_2PI - 0.5 * jnp.log(jnp.maximum(vol.det, 1e-30))  # (A, N, H)
-    log_n = jnp.where(vol.det > 0, log_n, jnp.inf)
+    log_n = log_peak(vol)  # (A, N, H)
     dist = jnp.sqrt(jnp.sum((mu[:, :, None] - center[None, :, :, None]) ** 2, -1) + 1e-12)
     d = jnp.maximum(dist - radius[None], 0.0)  # (A, N, R, H)
     log_v = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(radius)  # (N, R, H)
     return log_v[None] + log_n[:, :, None] - (0.5 / vol.fro)[:, :, None] * d**2
-
-
-def _take_pairs(x, hi):
-    """Gather human-sphere data x (A, N, H, ...) at pair indices hi (N, k)."""
-    idx = hi.reshape((1,) + hi.shape + (1,) * (x.ndim - 3))
-    return jnp.take_along_axis(x, idx, axis=2)
 
 
 def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig, moving):
@@ -224,7 +229,7 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     S = cp.spheres[:, moving]  # (N, R, 4)
     N, R = S.shape[:2]
     H = cp.human_radii.shape[1]
-    vol = cov_factors(cp.human_covs)  # entries (A, N, H)
+    vol, box = pair_factors(cp.human_covs, config)  # entries (A, N, H)
     radius = S[:, :, None, 3] + cp.human_radii[:, None, :]  # (N, R, H)
     screen = _screen(cp.human_means, vol, S[..., :3], radius)  # (A, N, R, H)
     screen = screen.reshape(screen.shape[0], N, R * H)
@@ -233,9 +238,7 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     mix_screen = jax.nn.logsumexp(screen + logw, axis=0)  # (N, R H) ranks the pairs
     idx = jax.lax.top_k(mix_screen, k)[1]  # (N, k)
     ri, hi = idx // H, idx % H
-    fns = box_factor_fn(config)
-    box = None if fns is None else fns[0](cp.human_covs)
-    gather = lambda tree: jax.tree_util.tree_map(lambda x: _take_pairs(x, hi), tree)  # noqa: E731
+    gather = lambda tree: jax.tree_util.tree_map(lambda x: take_pairs(x, hi), tree)  # noqa: E731
     mu_k = gather(cp.human_means)  # (A, N, k, 3)
     vol_k, box_k = gather(vol), (None if box is None else gather(box))
     o_k = jnp.take_along_axis(S, ri[..., None], axis=1)  # (N, k, 4)
