@@ -194,3 +194,15 @@ def test_braking_within_limits_and_reports_unsafe():
     res = iamp.plan(unsafe, config=dataclasses.replace(cfg, n_starts=4, n_iters=10))
     fb = hold_if_infeasible(res, unsafe, 0.5, dataclasses.replace(cfg, n_starts=4, n_iters=10))
     assert not res.ok and bool(fb.braking) and not bool(fb.safe) and float(fb.delay) == 0.5
+
+
+def test_new_functions_reject_bad_input():
+    robot = iamp.robot.iiwa14()
+    with pytest.raises(ValueError, match=r"q and dq must have shape \(7,\)"):
+        robot.swept_spheres(np.zeros(7), np.zeros(6))
+    p = random_problem(robot, 0, n_waypoints=4)
+    traj = np.linspace(p.q_start, p.q_goal, 4)
+    with pytest.raises(ValueError, match="within the problem's waypoint times"):
+        monte_carlo_collision(p, traj, [-1.0, 0.5])
+    with pytest.raises(ValueError, match="no safe start and goal"):
+        random_problem(robot, 0, n_waypoints=4, radius=2.0, max_tries=2)

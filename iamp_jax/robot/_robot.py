@@ -474,11 +474,16 @@ class Robot:
         Returns:
           (S, 4) centres at q (m) and inflated radii (m).
         """
-        q = jnp.asarray(q)
+        q, dq = jnp.asarray(q), jnp.asarray(dq)
+        if q.shape != (self.dof,) or dq.shape != (self.dof,):
+            raise ValueError(
+                f"q and dq must have shape ({self.dof},) for {self.name}, got {q.shape} "
+                f"and {dq.shape}."
+            )
         Rs, ps = self._frames(q)
         sph = self._spheres_from_frames(Rs, ps)
         axes, points = joint_axes(self, Rs, ps)
-        grow = sweep_bound(self, sph[:, :3], axes, points, jnp.asarray(dq, sph.dtype), levers)
+        grow = sweep_bound(self, sph[:, :3], axes, points, dq.astype(sph.dtype), levers)
         return sph.at[:, 3].add(grow)
 
     def self_distances(self, spheres):
