@@ -24,8 +24,8 @@ def test_skeleton_presets():
         KINECT_UPPER_10.index("tail")
     ja, jb, u, r = KINECT_UPPER_10.sphere_weights()
     assert len(ja) == sum(KINECT_UPPER_10.segment_spheres) and np.all((u >= 0) & (u <= 1))
-    with pytest.raises(ValueError, match="distinct joints"):
-        human.Skeleton("bad", ("a", "b"), ((0, 0),), (0.1,), (1,), ())
+    with pytest.raises(ValueError, match="segment_spheres 1"):  # (j, j) is one sphere
+        human.Skeleton("bad", ("a", "b"), ((0, 0),), (0.1,), (2,), ())
 
 
 def test_demonstration_validation():
@@ -114,10 +114,11 @@ def test_windows_alignment():
     W = human.windows(d, KINECT_UPPER_10, cfg)
     assert W.F_prev.shape[:2] == (40 - 5 - 7 + 1, 5)
     assert W.xi_next.shape == (29, 7, 10, 3)
-    F = human.features(d, KINECT_UPPER_10, cfg)
     k = 4
     s = W.frame[k]
-    np.testing.assert_allclose(W.F_prev[k], F[s - 4 : s + 1])
+    F, _ = human.window_features(d.positions[s - 4 : s + 1], d.valid[s - 4 : s + 1], d.fps,
+                                 None, KINECT_UPPER_10.hands, cfg)  # fmt: skip
+    np.testing.assert_allclose(W.F_prev[k], F, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(W.xi_next[k], d.positions[s + 1 : s + 8], rtol=1e-6)
     np.testing.assert_allclose(W.xi_now[k], d.positions[s], rtol=1e-6)
     with pytest.raises(ValueError, match="long enough"):

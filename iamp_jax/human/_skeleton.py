@@ -20,6 +20,10 @@ stretch of a tracked segment by the per-joint Kinect bias (1.5 cm per axis per j
 sigma of the length change). The static worst case is preferred to radii that follow the
 current segment length: it needs no per-time-step radii in the planner, and it costs at
 most 12 % of radius over the exact chain for the actual length.
+
+A degenerate segment ``(j, j)`` is one sphere of the segment radius at joint j (cover
+count 1 for length 0, ``u = 0``, so the sphere's covariance is joint j's). It lets a
+tracker that reports one point per frame (``POINT_1``) use the same machinery.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ __all__ = [
     "Skeleton",
     "KINECT_UPPER_10",
     "FULL_BODY_21",
+    "POINT_1",
+    "POINT_RADIUS",
     "MAX_SUBJECT_HEIGHT",
     "TRACKING_MARGIN",
     "cover_count",
@@ -48,10 +54,13 @@ TRACKING_MARGIN = 0.05
 def cover_count(radius: float, max_length: float) -> int:
     """Spheres k of the chain that covers a capsule of radius r up to length L_max.
 
-    ``k = ceil(L_max / r) + 1``, so that the spacing ``L_max / (k - 1)`` is at most r.
+    ``k = ceil(L_max / r) + 1``, so that the spacing ``L_max / (k - 1)`` is at most r; a
+    length of 0 (a degenerate segment, one point) needs 1 sphere.
     """
-    if not radius > 0 or not max_length > 0:
-        raise ValueError("cover_count needs radius > 0 and max_length > 0.")
+    if not radius > 0 or not max_length >= 0:
+        raise ValueError("cover_count needs radius > 0 and max_length >= 0.")
+    if max_length == 0:
+        return 1
     return int(math.ceil(max_length / radius - 1e-9)) + 1
 
 
@@ -65,14 +74,15 @@ class Skeleton:
     the chain-cover radius for that worst-case length (see the module docstring), and
     every capsule no longer than it is covered; ``segment_spheres`` must then be at least
     ``cover_count(r, L_max)``. Without it (None) the spheres have the segment radius and
-    nothing is guaranteed.
+    nothing is guaranteed. A degenerate segment ``(j, j)`` is one sphere of the segment
+    radius at joint j: it takes 1 sphere and a max length of 0.
     """
 
     name: str
     joints: tuple[str, ...]
     """Joint names, in the order of the joint axis of positions (J,)."""
     segments: tuple[tuple[int, int], ...]
-    """Body segments as (joint a, joint b) index pairs."""
+    """Body segments as (joint a, joint b) index pairs; (j, j) is one sphere at joint j."""
     segment_radii: tuple[float, ...]
     """Sphere radius per segment, m."""
     segment_spheres: tuple[int, ...]
@@ -89,9 +99,14 @@ class Skeleton:
         n = len(self.segments)
         if not (len(self.segment_radii) == len(self.segment_spheres) == n):
             raise ValueError("segments, segment_radii and segment_spheres must have equal lengths.")
-        for a, b in self.segments:
-            if not (0 <= a < J and 0 <= b < J) or a == b:
-                raise ValueError(f"segment ({a}, {b}) is not a pair of distinct joints of {J}.")
+        for k, (a, b) in enumerate(self.segments):
+            if not (0 <= a < J and 0 <= b < J):
+                raise ValueError(f"segment ({a}, {b}) is not a pair of joints of {J}.")
+            if a == b and self.segment_spheres[k] != 1:
+                raise ValueError(
+                    f"segment {k} ({a}, {a}) is one point (a sphere at joint {a}); give it "
+                    f"segment_spheres 1, got {self.segment_spheres[k]}."
+                )
         if any(h < 0 or h >= J for h in self.hands):
             raise ValueError("hand indices out of range.")
         if self.segment_max_lengths is not None:
@@ -100,6 +115,12 @@ class Skeleton:
             for k, (r, L, m) in enumerate(
                 zip(self.segment_radii, self.segment_max_lengths, self.segment_spheres)
             ):
+                a, b = self.segments[k]
+                if (a == b) != (L == 0):
+                    raise ValueError(
+                        f"segment {k} {self.segments[k]} has max length {L} m: a degenerate "
+                        "segment (j, j) takes max length 0, a segment of two joints one > 0."
+                    )
                 need = cover_count(r, L)
                 if m < need:
                     raise ValueError(
@@ -135,13 +156,17 @@ class Skeleton:
           ``H = sum(segment_spheres)``; radii in m. With ``segment_max_lengths`` the
           radius is ``sqrt(r^2 + (L_max / (2 (k - 1)))^2)``: the spheres cover every
           point within r of the segment (end caps included) when the segment is no longer
-          than L_max.
+          than L_max. A degenerate segment ``(j, j)`` gives one sphere at joint j with
+          ``u = 0`` and the segment radius (its covariance is then joint j's alone).
         """
         lmax = self.segment_max_lengths or (None,) * len(self.segments)
         ja, jb, us, rs = [], [], [], []
         for (a, b), r, k, L in zip(self.segments, self.segment_radii, self.segment_spheres, lmax):
-            u = np.linspace(0.0, 1.0, k) if k > 1 else np.array([0.5])
-            rad = r if L is None else math.sqrt(r * r + (L / (2 * (k - 1))) ** 2)
+            if a == b:
+                u, rad = np.array([0.0]), r
+            else:
+                u = np.linspace(0.0, 1.0, k) if k > 1 else np.array([0.5])
+                rad = r if L is None else math.sqrt(r * r + (L / (2 * (k - 1))) ** 2)
             ja += [a] * len(u)
             jb += [b] * len(u)
             us += list(u)
@@ -279,3 +304,26 @@ FULL_BODY_21 = _preset(
     hands=(11, 12),
 )
 """The paper's full-body skeleton (21 joints, xi is 63-dimensional)."""
+
+POINT_RADIUS = 0.05 + TRACKING_MARGIN
+"""Radius (m) of the one sphere of ``POINT_1``: 10 cm."""
+# Why 10 cm: the hand capsules of the presets have radius 0.05 m, and a single tracked
+# point (a wrist marker, a hand centroid) says neither how the hand extends from it nor
+# exactly where on the hand it sits, so the sphere adds TRACKING_MARGIN (5 cm, the stretch
+# the presets allow for sensing bias) to that hand radius. This is no guaranteed cover in
+# the sense of the presets: the presets' wrist-to-hand capsule reaches 0.054 H (8-11 cm)
+# plus 5 cm from the hand joint, and a point tracker reports no forearm at all. Users who
+# need the arm covered track a skeleton.
+
+POINT_1 = Skeleton(
+    "POINT_1",
+    joints=("hand",),
+    segments=((0, 0),),
+    segment_radii=(POINT_RADIUS,),
+    segment_spheres=(1,),
+    hands=(0,),
+    segment_max_lengths=(0.0,),
+)
+"""One tracked point per frame (a wrist marker, a hand position): joint ``"hand"``, the
+hand joint, covered by one sphere of radius ``POINT_RADIUS`` = 0.10 m at the point (xi is
+3-dimensional). See ``from_points``, ``points_database`` and ``to_points``."""

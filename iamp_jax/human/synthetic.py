@@ -8,7 +8,7 @@ the far row. ``1x4`` uses ids 0-3, ``2x2`` uses 1, 2, 5, 6 and ``2x4`` uses all 
 task orders read as in Table I (``"(1,5)->(2,6)"`` for 2x2).
 
 Action ``Take_i`` is one labelled segment with four phases:
-1. the nearer hand reaches to object i (minimum jerk with a via-point bump);
+1. one hand reaches to object i (minimum jerk with a via-point bump, perhaps a hesitation);
 2. it dwells to grasp;
 3. it carries the object back to its rest position;
 4. it idles.
@@ -20,14 +20,40 @@ Parameters and their sources (DESIGN.md 6):
   0.108, shoulder width 0.259, head 0.130 (Winter's anthropometric tables). H is drawn from
   ``height_range``, default 1.55-1.90 m.
 - Seating. The seated shoulder sits 0.30 H / 1.75 above the table top (a 0.45 m seat and a
-  0.74 m table).
+  0.74 m table), plus a per-subject offset in ``shoulder_offset`` (default +-5 cm: seat
+  and posture), and the body sits at a lateral offset ``seat_y`` ~ N(0, 2 cm).
 - Reaches follow minimum jerk, ``x0 + D (10 t^3 - 15 t^4 + 6 t^5)``, with peak speed
-  1.875 D / T. Reaches are 15-45 cm and take 0.8-1.2 s one way (times the subject's
-  speed factor), so the peak hand speed matches the Kinect-recorded table-top reaches
-  (20-35 cm, 0.44-0.60 m/s). Reach plus grasp spans 1.2-1.8 s, the recorded segment
-  length.
-- Path curvature comes from a lift of 4-8 cm and a lateral via-point bump with a
-  per-subject scale (``curvature``).
+  1.875 D / T. One-way moves take ``reach_duration`` (0.8-1.2 s) times the subject's
+  duration factor ``speed_range`` (default 0.7-1.4; larger is slower), so at factor 1 the
+  peak hand speed matches the Kinect-recorded table-top reaches (20-35 cm,
+  0.44-0.60 m/s). Measured on the noise-free hand joints of 30 default subjects (seed 0):
+  reaches of 13-34 cm (median 20) in 1x4 and 11-47 cm (median 30) in 2x4; peak hand speed
+  normalised to factor 1 at p10/p50/p90 = 0.39/0.56/0.74 m/s in 1x4 (0.35/0.53/0.86 as
+  generated, over all factors; the narrow preset: 0.37/0.44/0.52, 15-20 cm reaches).
+  Reach plus grasp spans 1.2-1.8 s at factor 1, the recorded segment length.
+- Speed-profile shape. Each subject has a time of peak speed ``peak_time`` (default
+  0.35-0.65 of every move instead of 0.5): the min-jerk polynomial is evaluated at the
+  monotone warp ``w(tau) = tau + k tau (1 - tau)`` of normalised time, with k solved so
+  that the speed peaks at that time (``|k| <= 0.47`` over the default range; ``|k| < 1``
+  keeps the warp monotone). Velocity and acceleration stay zero at both ends; the peak
+  speed grows by up to 12 % at the ends of the default range.
+- Start posture. Each hand rests at a per-subject offset from the default rest
+  (0.25 m in front of the shoulders, 0.15 m either side of the body, 3 cm above the
+  table): ``rest_dx`` and ``rest_dy`` (default +-5 cm each) and ``rest_dz`` (default
+  0-8 cm above).
+- Path curvature comes from a lift and a lateral via-point bump. The lift of each move is
+  drawn from ``lift`` (4-8 cm) times a per-subject ``lift_scale`` (default 0.5-1.6, so
+  subject lift ranges run from 2-4 cm to 6-13 cm); the lateral bump is N(0, 1) times a
+  per-subject scale drawn from ``curvature`` (default 0-0.10 m).
+- Handedness. A subject is left-handed with probability ``left_handed`` (default 0.2).
+  The dominant hand takes every object on its own side of the body midline and those up
+  to a per-subject ``crossover`` distance (default 0-0.12 m) across it; the other hand
+  takes the rest.
+- Hesitation. Each subject has a probability ``hesitation`` (default 0-0.3) that a reach
+  to an object hesitates: a pause or slowdown that adds ``hesitation_s`` (0.2-0.5 s) at
+  ``hesitation_at`` (30-60 %) of the reach. The progress rate dips by ``hesitation_depth``
+  (0.5-1.0; 1 is a full stop) over a window with 0.2 s cosine ramps, so the speed stays
+  continuous.
 - Personal order preference is a per-subject priority over actions, followed through a
   softmax with ``preference_strength``.
 - Kinect v1 noise at 15 Hz, measured on MSR Action3D:
@@ -39,7 +65,12 @@ Parameters and their sources (DESIGN.md 6):
   - "inferred" joints, with extra noise of ``inferred_noise``, while a hand is within
     ``inferred_radius`` of the torso axis;
   - whole-skeleton dropouts covering 4.7% of frames, in runs of about 1 s (NaN, invalid).
-Everything is deterministic per seed.
+
+``TableTaskConfig.narrow()`` gives the earlier, narrower population (duration factor
+0.85-1.2, curvature 0-0.05 m, right-handed without crossover, no hesitation, no posture,
+height or lift offsets, peak speed at mid-move); for a given seed it reproduces the earlier
+generator's data exactly. The drawn parameters of every subject are in
+``db.meta["subjects"]``. Everything is deterministic per seed.
 """
 
 from __future__ import annotations
@@ -63,10 +94,32 @@ DEFAULT_ORDERS = {"1x4": "(0,1)->(2,3)", "2x2": "(1,5)->(2,6)", "2x4": "(0,4)->(
 
 _J = {name: i for i, name in enumerate(KINECT_UPPER_10.joints)}
 
+_NARROW = dict(
+    speed_range=(0.85, 1.2),
+    curvature=(0.0, 0.05),
+    rest_dx=(0.0, 0.0),
+    rest_dy=(0.0, 0.0),
+    rest_dz=(0.0, 0.0),
+    shoulder_offset=(0.0, 0.0),
+    lift_scale=(1.0, 1.0),
+    peak_time=(0.5, 0.5),
+    left_handed=0.0,
+    crossover=(0.0, 0.0),
+    hesitation=(0.0, 0.0),
+)
+
+_RAMP_S = 0.2
+"""Cosine ramp of a hesitation's slowdown window, s."""
+
 
 @dataclass(frozen=True)
 class TableTaskConfig:
-    """Parameters of the synthetic table task (see the module docstring for sources)."""
+    """Parameters of the synthetic table task (see the module docstring for sources).
+
+    Every ``(lo, hi)`` range is sampled uniformly, once per subject unless said otherwise.
+    The defaults give a wide population of subjects; ``TableTaskConfig.narrow()`` gives
+    the earlier, narrow one.
+    """
 
     arrangement: str = "1x4"
     order: str | None = None
@@ -80,16 +133,47 @@ class TableTaskConfig:
     """Near and far object rows: distance in front of the person, m."""
     grid_y: tuple[float, float, float, float] = (-0.18, -0.06, 0.06, 0.18)
     height_range: tuple[float, float] = (1.55, 1.90)
-    speed_range: tuple[float, float] = (0.85, 1.2)
-    """Per-subject duration factor (larger is slower)."""
+    """Body height H, m."""
+    speed_range: tuple[float, float] = (0.7, 1.4)
+    """Per-subject duration factor (larger is slower); narrow: 0.85-1.2."""
     reach_duration: tuple[float, float] = (0.8, 1.2)
-    """One-way reach time, s: with 20-45 cm reaches it gives the recorded 0.44-0.60 m/s
-    peak hand speed; with the grasp dwell, a reach-and-grasp segment spans 1.2-1.8 s."""
+    """One-way move time at duration factor 1 (per move), s: with 20-45 cm reaches it gives
+    the recorded 0.44-0.60 m/s peak hand speed; with the grasp dwell, a reach-and-grasp
+    segment spans 1.2-1.8 s."""
     grasp_dwell: tuple[float, float] = (0.3, 0.6)
+    """Grasp dwell at the object (per reach, times the duration factor), s."""
     idle: tuple[float, float] = (0.4, 1.0)
+    """Idle time before each reach (times the duration factor), s."""
     lift: tuple[float, float] = (0.04, 0.08)
-    curvature: tuple[float, float] = (0.0, 0.05)
-    """Range of the per-subject lateral via-point scale, m."""
+    """Vertical lift of the path at mid-move (per move, times ``lift_scale``), m."""
+    lift_scale: tuple[float, float] = (0.5, 1.6)
+    """Per-subject factor on ``lift`` (the subject's lift range); narrow: 1."""
+    curvature: tuple[float, float] = (0.0, 0.10)
+    """Range of the per-subject lateral via-point scale, m; narrow: 0-0.05."""
+    peak_time: tuple[float, float] = (0.35, 0.65)
+    """Per-subject time of peak speed as a fraction of each move (0.5: symmetric min-jerk);
+    within [0.3, 0.7]. Narrow: 0.5."""
+    rest_dx: tuple[float, float] = (-0.05, 0.05)
+    """Per-subject, per-hand offset of the rest position along x (towards the person), m."""
+    rest_dy: tuple[float, float] = (-0.05, 0.05)
+    """Per-subject, per-hand offset of the rest position along y, m."""
+    rest_dz: tuple[float, float] = (0.0, 0.08)
+    """Per-subject, per-hand height of the rest position above the default 3 cm, m."""
+    shoulder_offset: tuple[float, float] = (-0.05, 0.05)
+    """Per-subject offset of the seated shoulder height (seat and posture), m."""
+    left_handed: float = 0.2
+    """Probability that a subject is left-handed; narrow: 0."""
+    crossover: tuple[float, float] = (0.0, 0.12)
+    """Per-subject distance across the body midline up to which the dominant hand still
+    takes an object, m; narrow: 0."""
+    hesitation: tuple[float, float] = (0.0, 0.3)
+    """Range of the per-subject probability that a reach hesitates; narrow: 0."""
+    hesitation_s: tuple[float, float] = (0.2, 0.5)
+    """Time a hesitation adds to its reach (per hesitation), s."""
+    hesitation_at: tuple[float, float] = (0.3, 0.6)
+    """Where in the reach a hesitation happens, as a fraction of the un-hesitated reach."""
+    hesitation_depth: tuple[float, float] = (0.5, 1.0)
+    """How far the progress rate dips during a hesitation (1: a full stop)."""
     preference_strength: float = 2.0
     noise: bool = True
     jitter_body: tuple[float, float] = (0.002, 0.005)
@@ -110,6 +194,44 @@ class TableTaskConfig:
             raise ValueError("n_subjects and demos_per_subject must be >= 1.")
         if not 0 <= self.dropout_fraction < 0.5:
             raise ValueError("dropout_fraction must lie in [0, 0.5).")
+        for name in (
+            "height_range", "speed_range", "reach_duration", "grasp_dwell", "idle", "lift",
+            "lift_scale", "curvature", "peak_time", "rest_dx", "rest_dy", "rest_dz",
+            "shoulder_offset", "crossover", "hesitation", "hesitation_s", "hesitation_at",
+            "hesitation_depth",
+        ):  # fmt: skip
+            v = getattr(self, name)
+            if len(v) != 2 or not v[0] <= v[1]:
+                raise ValueError(f"{name} must be a (lo, hi) range with lo <= hi, got {v}.")
+        if not (0.3 <= self.peak_time[0] and self.peak_time[1] <= 0.7):
+            raise ValueError(f"peak_time must lie within [0.3, 0.7], got {self.peak_time}.")
+        if not 0 <= self.left_handed <= 1:
+            raise ValueError(f"left_handed is a probability in [0, 1], got {self.left_handed}.")
+        if not (0 <= self.hesitation[0] and self.hesitation[1] <= 1):
+            raise ValueError(f"hesitation is a probability range in [0, 1], got {self.hesitation}.")
+        if not (0 < self.hesitation_at[0] and self.hesitation_at[1] < 1):
+            raise ValueError(f"hesitation_at must lie within (0, 1), got {self.hesitation_at}.")
+        if not (0 < self.hesitation_depth[0] and self.hesitation_depth[1] <= 1):
+            raise ValueError(
+                f"hesitation_depth must lie within (0, 1], got {self.hesitation_depth}."
+            )
+        for name in ("speed_range", "lift_scale", "hesitation_s", "crossover"):
+            if getattr(self, name)[0] < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}.")
+
+    @classmethod
+    def narrow(cls, **overrides) -> TableTaskConfig:
+        """The earlier, narrow population of subjects.
+
+        Duration factor 0.85-1.2, curvature 0-0.05 m, right-handed without crossover, no
+        hesitation, no rest-posture, shoulder-height or lift offsets, speed peaking at
+        mid-move. For a given seed ``table_task`` then returns exactly the data of the
+        generator before the wide defaults.
+
+        Args:
+          **overrides: other fields to set, e.g. ``arrangement="2x2"``.
+        """
+        return cls(**{**_NARROW, **overrides})
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -134,10 +256,58 @@ def _min_jerk(s):
     return s**3 * (10 - 15 * s + 6 * s * s)
 
 
-def _move(p0, p1, n, lift, lateral):
-    """n frames of a minimum-jerk move with a vertical lift and a lateral bump."""
+def _warp_coefficient(peak_time: float) -> float:
+    """k of the warp ``w = tau + k tau (1 - tau)`` whose min-jerk speed peaks at peak_time.
+
+    The speed ``s'(w(tau)) w'(tau)`` peaks later as k falls (0.5 at k = 0); bisection on a
+    fine grid of tau.
+    """
+    if peak_time == 0.5:
+        return 0.0
+    tau = np.linspace(0.0, 1.0, 8001)
+
+    def peak(k):
+        w = tau + k * tau * (1 - tau)
+        return tau[np.argmax(w**2 * (1 - w) ** 2 * (1 + k * (1 - 2 * tau)))]
+
+    lo, hi = -0.95, 0.95  # peak(lo) > peak_time > peak(hi)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if peak(mid) > peak_time else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _progress(n, warp=0.0, pause=None):
+    """(n,) min-jerk progress s in (0, 1] at the frames k = 1..n of a move.
+
+    Args:
+      n: frames of the move (a hesitation's frames included).
+      warp: k of the time warp ``tau + k tau (1 - tau)`` (0: symmetric min-jerk).
+      pause: None, or ``(at, extra, depth, ramp)``, all but depth as fractions of the
+        move's time: the progress rate dips by ``depth`` over a window with cosine ramps
+        of ``ramp`` whose area adds ``extra``, centred where the un-hesitated move is at
+        fraction ``at`` of its own time.
+    """
     tau = (np.arange(n) + 1) / n
-    s = _min_jerk(tau)[:, None]
+    if pause is not None:
+        at, extra, depth, ramp = pause
+        ramp = min(ramp, extra / depth)
+        plateau = extra / depth - ramp
+        centre = at * (1.0 - extra) + 0.5 * extra
+        t = np.linspace(0.0, 1.0, 64 * n + 1)
+        x = np.abs(t - centre) - 0.5 * plateau  # <= 0 on the plateau
+        edge = 0.5 * (1 + np.cos(np.pi * np.clip(x, 0.0, ramp) / ramp))
+        rate = 1.0 - depth * np.where(x <= 0, 1.0, np.where(x < ramp, edge, 0.0))
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]))])
+        tau = np.interp(tau, t, cum / cum[-1])
+    if warp:
+        tau = tau + warp * tau * (1 - tau)
+    return _min_jerk(tau)
+
+
+def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None):
+    """n frames of a minimum-jerk move with a vertical lift and a lateral bump."""
+    s = _progress(n, warp, pause)[:, None]
     bump = 4 * s * (1 - s)  # 0 at the ends, 1 at mid-course
     d = p1 - p0
     side = np.array([-d[1], d[0], 0.0])
@@ -165,13 +335,19 @@ def _elbow(shoulder, wrist, L1, L2, outward):
     return shoulder + a * u + h * pole
 
 
-def _subject(rng, config: TableTaskConfig, k: int) -> dict:
+def _subject(rng, xrng, config: TableTaskConfig, k: int) -> dict:
+    """One subject's parameters.
+
+    ``rng`` draws the parameters of the narrow generator, in its order (it then goes on to
+    draw the demonstrations); ``xrng`` draws the wide axes and the hesitations, so that the
+    narrow preset reproduces the earlier data exactly.
+    """
     J = KINECT_UPPER_10.n_joints
     hands = {_J["hand_left"], _J["hand_right"], _J["wrist_left"], _J["wrist_right"]}
     jitter = np.array(
         [rng.uniform(*(config.jitter_hand if j in hands else config.jitter_body)) for j in range(J)]
     )
-    return dict(
+    subj = dict(
         name=f"s{k:02d}",
         height=rng.uniform(*config.height_range),
         speed=rng.uniform(*config.speed_range),
@@ -181,13 +357,40 @@ def _subject(rng, config: TableTaskConfig, k: int) -> dict:
         jitter=jitter,
         seat_y=rng.normal(0, 0.02),
     )
+    dominant = "left" if xrng.random() < config.left_handed else "right"
+    rest = {
+        side: np.array([xrng.uniform(*r) for r in (config.rest_dx, config.rest_dy, config.rest_dz)])
+        for side in ("right", "left")
+    }
+    peak_time = float(xrng.uniform(*config.peak_time))
+    subj.update(
+        dominant=dominant,
+        crossover=xrng.uniform(*config.crossover),
+        rest_offset=rest,
+        shoulder_offset=xrng.uniform(*config.shoulder_offset),
+        lift_scale=xrng.uniform(*config.lift_scale),
+        peak_time=peak_time,
+        warp=_warp_coefficient(peak_time),
+        hesitation=xrng.uniform(*config.hesitation),
+        xrng=xrng,
+    )
+    return subj
+
+
+def _subject_meta(subj) -> dict:
+    """The drawn parameters of a subject, JSON-ready (``db.meta["subjects"]``)."""
+    keys = ("height", "speed", "curvature", "seat_y", "crossover", "shoulder_offset")
+    out = {k: float(subj[k]) for k in keys + ("lift_scale", "peak_time", "hesitation")}
+    out["dominant"] = subj["dominant"]
+    out["rest_offset"] = {s: [float(v) for v in o] for s, o in subj["rest_offset"].items()}
+    return out
 
 
 def _pose_sequence(hand_r, hand_l, subj, config):
     """Full KINECT_UPPER_10 poses (T, 10, 3) from both hand trajectories."""
     H = subj["height"]
     T = len(hand_r)
-    sh_h = 0.30 * H / 1.75
+    sh_h = 0.30 * H / 1.75 + subj["shoulder_offset"]
     rest_x = config.person_x - 0.25
     reach = np.maximum(rest_x - np.minimum(hand_r[:, 0], hand_l[:, 0]) - 0.1, 0.0)
     lean = -0.35 * reach  # lean towards far objects
@@ -216,6 +419,14 @@ def _pose_sequence(hand_r, hand_l, subj, config):
     return out
 
 
+def _hand_for(target_y: float, subj) -> str:
+    """The hand that takes an object at lateral position target_y (handedness rule)."""
+    mid, cross = subj["seat_y"], subj["crossover"]
+    if subj["dominant"] == "right":
+        return "right" if target_y >= mid - cross else "left"
+    return "left" if target_y <= mid + cross else "right"
+
+
 def _demonstration(
     rng, subj, config: TableTaskConfig, objects, order
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -224,38 +435,44 @@ def _demonstration(
         "right": np.array([config.person_x - 0.25, 0.15 + subj["seat_y"], 0.03]),
         "left": np.array([config.person_x - 0.25, -0.15 + subj["seat_y"], 0.03]),
     }
+    rest = {s: p + subj["rest_offset"][s] for s, p in rest.items()}
     frames = {"right": [], "left": []}
     labels = []
     ids = list(config.ids)
+    xrng, warp = subj["xrng"], subj["warp"]
 
     def nframes(lo_hi, scale=1.0):
         return max(2, int(round(rng.uniform(*lo_hi) * scale * fps)))
 
+    def lift():
+        return rng.uniform(*config.lift) * subj["lift_scale"]
+
     for obj_id in order:
         a = ids.index(obj_id)
         target = objects[a] + np.array([0.0, 0.0, 0.03])
-        side = "right" if target[1] >= subj["seat_y"] else "left"
+        side = _hand_for(target[1], subj)
         other = "left" if side == "right" else "right"
         speed = subj["speed"]
         lateral = rng.normal(0, 1) * subj["curvature"]
-        seq = [
-            _idle(rest[side], nframes(config.idle, speed), rng),
-            _move(
-                rest[side],
-                target,
-                nframes(config.reach_duration, speed),
-                rng.uniform(*config.lift),
-                lateral,
-            ),
-        ]
+        seq = [_idle(rest[side], nframes(config.idle, speed), rng)]
+        n_reach, pause = nframes(config.reach_duration, speed), None
+        if xrng.random() < subj["hesitation"]:
+            at = xrng.uniform(*config.hesitation_at)
+            extra = max(1, int(round(xrng.uniform(*config.hesitation_s) * fps)))
+            depth = xrng.uniform(*config.hesitation_depth)
+            n_total = n_reach + extra
+            pause = (at, extra / n_total, depth, _RAMP_S * fps / n_total)
+            n_reach = n_total
+        seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause))
         seq.append(_idle(target, nframes(config.grasp_dwell, speed), rng, amp=0.002))
         seq.append(
             _move(
                 target,
                 rest[side],
                 nframes(config.reach_duration, speed),
-                rng.uniform(*config.lift),
+                lift(),
                 -0.5 * lateral,
+                warp,
             )
         )
         hand_seq = np.concatenate(seq)
@@ -314,22 +531,31 @@ def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides
 
     Returns:
       A MotionDatabase on ``KINECT_UPPER_10`` with ``action_names`` "take_<id>". Each
-      demonstration carries its objects and its noise-free ``truth``.
+      demonstration carries its objects and its noise-free ``truth``; ``meta["subjects"]``
+      maps each subject id to its drawn parameters (height, duration factor ``speed``,
+      ``curvature``, ``seat_y``, ``dominant`` hand, ``crossover``, ``shoulder_offset``,
+      ``lift_scale``, ``peak_time``, ``hesitation`` probability, per-hand
+      ``rest_offset``; m, s and fractions as in ``TableTaskConfig``).
 
     Example:
       >>> from iamp_jax.human import synthetic
       >>> db = synthetic.table_task(n_subjects=2, demos_per_subject=1, seed=0)
       >>> db.action_names
       ('take_0', 'take_1', 'take_2', 'take_3')
+      >>> narrow = synthetic.table_task(synthetic.TableTaskConfig.narrow(), n_subjects=2)
+      >>> narrow.meta["subjects"]["s00"]["dominant"]
+      'right'
     """
     config = dataclasses.replace(config or TableTaskConfig(), **overrides)
     order = config.task_order
     rng = np.random.default_rng(seed)
     objects = arrangement_positions(config)
-    demos = []
+    demos, subjects = [], {}
     for k in range(config.n_subjects):
-        srng = np.random.default_rng(rng.integers(2**63))
-        subj = _subject(srng, config, k)
+        sseed = int(rng.integers(2**63))
+        srng, xrng = np.random.default_rng(sseed), np.random.default_rng([sseed, 1])
+        subj = _subject(srng, xrng, config, k)
+        subjects[subj["name"]] = _subject_meta(subj)
         for _ in range(config.demos_per_subject):
             seq = order.sample(srng, subj["priority"], config.preference_strength)
             truth, labels = _demonstration(srng, subj, config, objects, seq)
@@ -354,6 +580,7 @@ def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides
         seed=seed,
         config={k: v for k, v in dataclasses.asdict(config).items()},
         order=str(order),
+        subjects=subjects,
     )
     names = tuple(f"take_{i}" for i in config.ids)
     return MotionDatabase(tuple(demos), KINECT_UPPER_10, names, meta)

@@ -4,24 +4,50 @@ from __future__ import annotations
 
 import time
 
+from functools import partial
+
 import jax
 import numpy as np
 
 from .. import metrics
-from ..human import MotionDatabase
-from ..task import next_actions, progress_states
+from ..human import MotionDatabase, feature_groups, window_features, windows
+from ..task import next_actions, progress_key, progress_states
+from ._baselines import constant_velocity, hold_still, one_nn_dtw
 from ._calibration import LEVELS, coverage, hdr_level
+from ._series import scaling
 
 __all__ = ["evaluate"]
 
 
-def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: int = 1000) -> dict:
-    """Replay every window of ``db`` through ``pred.predict`` and score it.
+@partial(jax.jit, static_argnames=("fps", "hands", "config"))
+def _window(positions, valid, objects, *, fps, hands, config):
+    return window_features(positions, valid, fps, objects, hands, config)
+
+
+def _moving_hand(fut, now, hands):
+    return max(hands, key=lambda j: np.linalg.norm(fut[-1, j] - now[j]))
+
+
+def evaluate(
+    pred,
+    db: MotionDatabase,
+    step: int = 2,
+    levels=LEVELS,
+    n_samples: int = 1000,
+    train: MotionDatabase | None = None,
+    baseline_windows: int = 3000,
+) -> dict:
+    """Replay every window of ``db`` through ``pred.predict`` and score it, beside baselines.
 
     The MHD follows the paper: over the next 1 s (n_f frames), the moving hand (the hand
     that travels farther in the ground truth) compares the mixture mean
-    ``sum_c p(c) mean_c`` with the noise-free truth. Windows that lie entirely inside a
-    tracking dropout are skipped (the predictor refuses them).
+    ``HumanPrediction.mixture_mean()`` with the noise-free truth. The same windows are
+    scored for the baselines (``_baselines``): constant velocity (a line through the last 3
+    frames) and holding still. With ``train`` (the training database), the action is
+    also classified by 1-NN DTW on the same window features, scaled per group of
+    channels like the IVM's inputs, among the training windows of the same progress
+    state (at most ``baseline_windows`` of them, uniformly). Windows that lie entirely
+    inside a tracking dropout are skipped (the predictor refuses them).
 
     Calibration (DESIGN.md 5.15): for every window, joint and lead time, the true
     future position is scored against the predicted eq. 4 mixture of that joint (3-D,
@@ -36,11 +62,15 @@ def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: 
       step: evaluate every step-th frame.
       levels: nominal HDR levels q to report.
       n_samples: Monte Carlo draws per HDR level.
+      train: optional training database, for the 1-NN DTW baseline.
+      baseline_windows: cap on the 1-NN DTW reference windows per progress state.
 
     Returns:
-      dict with ``windows``, ``mhd_cm`` (mean), ``mhd_cm_median``, ``action_acc`` (argmax of
-      p(c | F, p) equals the label), ``next_true_p`` (mean probability of the true next
-      action), ``next_true_p_gt_0.9`` (fraction above 0.9), latency ``p50_ms`` /
+      dict with ``windows``, ``mhd_cm`` (mean), ``mhd_cm_median``, ``mhd_cv_cm`` and
+      ``mhd_hold_cm`` (the baselines on the same windows), ``mhd_vs_cv`` (ratio of the
+      means), ``action_acc`` (argmax of p(c | F, p) equals the label) and, with
+      ``train``, ``action_acc_1nn_dtw``; ``next_true_p`` (mean probability of the true
+      next action), ``next_true_p_gt_0.9`` (fraction above 0.9), latency ``p50_ms`` /
       ``p99_ms`` of ``predict`` (the first, compiling call per progress state excluded),
       ``calibration`` ``{q: coverage}`` over all joints and lead times,
       ``calibration_by_lead`` ``{q: [coverage at lead 1 .. n_f frames]}`` and
@@ -51,10 +81,14 @@ def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: 
     cfg = pred.config_.features
     n_p, n_f, A = cfg.n_p, cfg.n_f, db.n_actions
     hands = db.skeleton.hands
-    lat, mhd, nextp, acc = [], [], [], []
+    fps = pred.fps_
+    feat = partial(_window, fps=fps, hands=tuple(pred.skeleton_.hands), config=cfg)
+    lat, nextp, acc, labels, served, F_test = [], [], [], [], [], []
+    mhd = {"model": [], "cv": [], "hold": []}
     cw, cm, cv, cx = [], [], [], []
     for d in db:
         prog, nx = progress_states(d.labels, A), next_actions(d.labels)
+        raw = np.where(d.valid[..., None], d.positions, 0.0).astype(np.float32)
         for s in range(n_p - 1, d.n_frames - n_f, step):
             w = slice(s - n_p + 1, s + 1)
             if not d.valid[w].any(0).all():
@@ -66,19 +100,27 @@ def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: 
             if warm:
                 lat.append(time.perf_counter() - t0)
             acc.append(int(np.argmax(out.action_proba)) == d.labels[s])
+            labels.append(d.labels[s])
+            served.append(pred._serve(prog[s])[0])
             if nx[s] >= 0:
                 nextp.append(float(out.next_action_proba[nx[s]]))
             fut = d.truth[s + 1 : s + 1 + n_f]
-            h = max(hands, key=lambda j: np.linalg.norm(fut[-1, j] - d.truth[s, j]))
-            mean = np.einsum(
-                "a,atk->tk", np.asarray(out.action_proba), np.asarray(out.mean[:, :, h])
+            h = _moving_hand(fut, d.truth[s], hands)
+            F, pose = feat(raw[w], d.valid[w], pred.objects_)
+            if train is not None:
+                F_test.append(np.asarray(F))
+            guesses = dict(
+                model=np.asarray(out.mixture_mean()),
+                cv=np.asarray(constant_velocity(pose, n_f, fps)),
+                hold=np.asarray(hold_still(pose, n_f)),
             )
-            mhd.append(float(metrics.modified_hausdorff(mean, fut[:, h])))
+            for k, g in guesses.items():
+                mhd[k].append(float(metrics.modified_hausdorff(g[:, h], fut[:, h])))
             cw.append(np.asarray(out.action_proba))
             cm.append(np.asarray(out.mean))
             cv.append(np.asarray(out.var))
             cx.append(fut)
-    if not mhd:
+    if not mhd["model"]:
         raise ValueError("no window of the test data could be evaluated.")
     lat_ms = np.array(lat or [np.nan]) * 1e3
     W, M, V, X = np.stack(cw), np.stack(cm), np.stack(cv), np.stack(cx)  # (N, A, n_f, J, 3)
@@ -92,11 +134,21 @@ def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: 
     ).reshape(N, n_f, J)
     by_lead = {float(q): [float(np.mean(u[:, k] <= q)) for k in range(n_f)] for q in levels}
     nextp = np.array(nextp)
-    return dict(
-        windows=len(mhd),
-        mhd_cm=100 * float(np.mean(mhd)),
-        mhd_cm_median=100 * float(np.median(mhd)),
+    out = dict(
+        windows=len(mhd["model"]),
+        mhd_cm=100 * float(np.mean(mhd["model"])),
+        mhd_cm_median=100 * float(np.median(mhd["model"])),
+        mhd_cv_cm=100 * float(np.mean(mhd["cv"])),
+        mhd_hold_cm=100 * float(np.mean(mhd["hold"])),
+        mhd_vs_cv=float(np.mean(mhd["model"]) / np.mean(mhd["cv"])),
         action_acc=float(np.mean(acc)),
+    )
+    if train is not None:
+        out["action_acc_1nn_dtw"] = _one_nn_accuracy(
+            pred, train, np.stack(F_test), np.array(labels), served, baseline_windows
+        )
+    return dict(
+        out,
         next_true_p=float(np.mean(nextp)) if len(nextp) else float("nan"),
         **{"next_true_p_gt_0.9": float(np.mean(nextp > 0.9)) if len(nextp) else float("nan")},
         p50_ms=float(np.percentile(lat_ms, 50)),
@@ -105,3 +157,31 @@ def evaluate(pred, db: MotionDatabase, step: int = 2, levels=LEVELS, n_samples: 
         calibration_by_lead=by_lead,
         calibration_hands=coverage(u[:, :, list(hands)], levels),
     )
+
+
+def _one_nn_accuracy(pred, train, F_test, labels, served, cap) -> float:
+    """1-NN DTW accuracy of test windows among the training windows of their state."""
+    cfg = pred.config_.features
+    Wt = windows(train, train.skeleton, cfg)
+    A = train.n_actions
+    keys = np.array(
+        [
+            hash(progress_key(progress_states(train[i].labels, A)[s]))
+            for i, s in zip(Wt.demo, Wt.frame)
+        ]
+    )
+    cur = np.array([train[i].labels[s] for i, s in zip(Wt.demo, Wt.frame)])
+    O = 0 if train[0].objects is None else len(train[0].objects)
+    groups, _ = feature_groups(cfg, train.skeleton.n_joints, len(train.skeleton.hands), O)
+    mean, scale = scaling(Wt.F_prev, None, groups)
+    rng = np.random.default_rng(0)
+    hits = np.zeros(len(labels), bool)
+    served_h = np.array([hash(k) for k in served])
+    for k in np.unique(served_h):
+        te = np.flatnonzero(served_h == k)
+        tr = np.flatnonzero(keys == k)
+        if len(tr) > cap:
+            tr = rng.choice(tr, cap, replace=False)
+        guess = one_nn_dtw((Wt.F_prev[tr] - mean) / scale, cur[tr], (F_test[te] - mean) / scale)
+        hits[te] = guess == labels[te]
+    return float(np.mean(hits))

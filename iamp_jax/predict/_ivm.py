@@ -11,9 +11,20 @@ Each greedy round scores every candidate l outside S. Its score is H after one
 Newton/IRLS step on S + {l}, started from the current fit (block-diagonal across
 classes). The round then adds the best candidate and refits the coefficients with a few
 Newton steps. The candidates share one Cholesky factor of the current system: adding l
-borders it by one row, so its step is a Schur-complement update. The scoring is one
-vmapped function over all candidates. Growth stops when the relative decrease of H falls
-below ``tol`` (1e-3) or the import set reaches ``max_import``.
+borders it by one row, so its step is a Schur-complement update, and all candidates are
+scored at once with batched matrix products (a few (C, N, N) arrays per round). Growth
+stops when the relative decrease of H falls below ``tol`` (1e-3) or the import set
+reaches ``max_import``. Rows enter the objective through weights, so cross-validation
+folds are masks on one Gram and share one compiled program.
+
+Hyperparameters (``sigma``, ``lam`` left None) are chosen by validation: on a given
+validation set, else by k-fold cross-validation, by group when ``groups`` (e.g. subject
+ids) are given, so the choice is made across people. Per bandwidth, one Gram serves all
+folds; per fold, the import set is grown once at the middle regulariser and the path of
+regularisers is refitted on it with warm-started Newton steps; the held-out negative
+log-likelihood picks the pair. Inputs may be ragged (``lengths``, or a list of series;
+``_series``), and are scaled by ``standardize`` ("global" by default: one scale for all
+channels).
 
 The default kernel is the normalised global alignment kernel (PSD). The plain DTW kernel
 ``exp(-(DTW / s)^2)`` is available but is not PSD in general: its training Gram gets the
@@ -32,6 +43,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .. import kernels
+from ._series import as_padded, scaling
 
 __all__ = ["IVM", "IVMParams", "ivm_predict_proba"]
 
@@ -42,7 +54,7 @@ class IVMParams:
     """A fitted IVM as a pytree (everything ``ivm_predict_proba`` needs)."""
 
     import_X: jax.Array
-    """(M, T, d) standardised import windows."""
+    """(M, T, d) standardised import windows (padded when ragged)."""
     alpha: jax.Array
     """(M, C - 1) coefficients of the non-reference classes."""
     sigma: jax.Array
@@ -51,106 +63,134 @@ class IVMParams:
     """(d,) feature mean used for standardisation."""
     scale: jax.Array
     """(d,) feature scale used for standardisation."""
+    import_lengths: jax.Array | None = None
+    """(M,) int lengths of the import windows (None: all T)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
     """"gak" or "dtw" (static)."""
 
 
 @partial(jax.jit, static_argnames="kernel")
-def _gram(X, Y, sigma, kernel: str):
+def _gram(X, Y, sigma, kernel: str, x_lengths=None, y_lengths=None):
     if kernel == "gak":
-        return kernels.gak_matrix(X, Y, sigma)
-    D = kernels.dtw_matrix(X, Y)
+        return kernels.gak_matrix(X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths)
+    D = kernels.dtw_matrix(X, Y, x_lengths=x_lengths, y_lengths=y_lengths)
     return jnp.exp(-((D / sigma) ** 2))
 
 
-def ivm_predict_proba(params: IVMParams, X):
-    """p(c | x) for windows X (n, T, d) -> (n, C). Pure and jittable (eq. 3)."""
+def ivm_predict_proba(params: IVMParams, X, lengths=None):
+    """p(c | x) for windows X (n, T, d) -> (n, C). Pure and jittable (eq. 3).
+
+    Args:
+      params: a fitted IVMParams.
+      X: (n, T, d) windows (raw, unscaled).
+      lengths: optional (n,) int lengths of ragged windows padded to T.
+    """
     Z = (jnp.asarray(X) - params.mean) / params.scale
-    K = _gram(Z, params.import_X, params.sigma, params.kernel)  # (n, M)
+    lx, li = lengths, params.import_lengths
+    if (lx is None) != (li is None):  # the kernels take both or neither
+        lx = jnp.full(Z.shape[0], Z.shape[1], jnp.int32) if lx is None else lx
+        li = jnp.full(params.import_X.shape[0], params.import_X.shape[1], jnp.int32) if li is None else li
+    K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
     return jax.nn.softmax(f, axis=1)
 
 
-def _objective(F, Y, lam, quad):
-    """H for latent values F (N, C-1), one-hot Y (N, C), penalty quad = sum_c a^T K a."""
-    logits = jnp.concatenate([jnp.zeros((F.shape[0], 1), F.dtype), F], axis=1)
-    nll = -jnp.mean(jnp.sum(Y * jax.nn.log_softmax(logits, axis=1), axis=1))
-    return nll + 0.5 * lam * quad
+def _log_softmax0(F):
+    """log p (N, C) from latent values of the non-reference classes F (..., N, C-1)."""
+    z = jnp.zeros(F.shape[:-1] + (1,), F.dtype)
+    return jax.nn.log_softmax(jnp.concatenate([z, F], axis=-1), axis=-1)
 
 
-def _irls_terms(F, Y):
-    """Per-class IRLS weights W (N, C-1) and residuals R = y - p (N, C-1)."""
-    logits = jnp.concatenate([jnp.zeros((F.shape[0], 1), F.dtype), F], axis=1)
-    P = jax.nn.softmax(logits, axis=1)[:, 1:]
-    W = jnp.maximum(P * (1 - P), 1e-6)
-    return W, Y[:, 1:] - P
+def _objective(F, Y, r, lam, quad):
+    """H for latent values F (N, C-1), one-hot Y (N, C), row weights r (N,), quad = sum a^T K a."""
+    ll = jnp.sum(Y * _log_softmax0(F), axis=-1)
+    return -jnp.sum(r * ll, axis=-1) / jnp.sum(r) + 0.5 * lam * quad
 
 
-def _systems(K, idx, mask, alpha, Y, lam):
+def _systems(K, idx, mask, alpha, Y, r, lam):
     """The per-class Newton systems on the active import set.
 
     K (N, N) training Gram; idx (Mmax,) import indices (padded); mask (Mmax,) active;
-    alpha (Mmax, C-1). Inactive slots decouple (identity rows) and stay 0. Newton on H is
-    ``(KNS^T W KNS / N + lam KSS) a_new = KNS^T z / N`` with ``z = W f + (y - p)``.
+    alpha (Mmax, C-1); r (N,) row weights (0 outside the training rows). Inactive slots
+    decouple (identity rows) and stay 0. Newton on H is
+    ``(KNS^T W KNS / n + lam KSS) a_new = KNS^T z / n`` with ``W = r p (1 - p)``,
+    ``z = W f + r (y - p)`` and ``n = sum r``.
 
     Returns:
-      KNS (N, M), KSS (M, M), W (N, C-1), A (C-1, M, M), b (C-1, M), z (N, C-1).
+      KNS (N, M), KSS (M, M), W (N, C-1), A (C-1, M, M), b (C-1, M), z (N, C-1), n.
     """
-    N, M = K.shape[0], idx.shape[0]
+    M = idx.shape[0]
+    n = jnp.sum(r)
     KNS = K[:, idx] * mask[None, :]
     KSS = K[idx][:, idx] * (mask[:, None] * mask[None, :])
-    W, R = _irls_terms(KNS @ alpha, Y)
-    z = W * (KNS @ alpha) + R
-
-    def per_class(w, zc):
-        A = (KNS * w[:, None]).T @ KNS / N + lam * KSS + jnp.diag(1.0 - mask)
-        A = A + 1e-8 * jnp.trace(A) / M * jnp.eye(M)
-        return A, KNS.T @ zc / N
-
-    A, b = jax.vmap(per_class, in_axes=(1, 1))(W, z)
-    return KNS, KSS, W, A, b, z
+    F = KNS @ alpha
+    P = jnp.exp(_log_softmax0(F))[:, 1:]
+    W = r[:, None] * jnp.maximum(P * (1 - P), 1e-6)
+    z = W * F + r[:, None] * (Y[:, 1:] - P)
+    A = jnp.einsum("nm,nc,nk->cmk", KNS, W, KNS) / n + lam * KSS + jnp.diag(1.0 - mask)
+    A = A + (1e-8 * jnp.trace(A, axis1=1, axis2=2) / M)[:, None, None] * jnp.eye(M)
+    b = (KNS.T @ z).T / n
+    return KNS, KSS, W, A, b, z, n
 
 
 @jax.jit
-def _newton(K, idx, mask, alpha, Y, lam):
+def _newton(K, idx, mask, alpha, Y, r, lam):
     """One block-diagonal Newton step of the coefficients; returns (alpha, H)."""
-    KNS, KSS, _, A, b, _ = _systems(K, idx, mask, alpha, Y, lam)
-    new = jax.vmap(lambda a, r: jax.scipy.linalg.solve(a, r, assume_a="pos"))(A, b).T
+    KNS, KSS, _, A, b, _, _ = _systems(K, idx, mask, alpha, Y, r, lam)
+    new = jax.vmap(lambda a, v: jax.scipy.linalg.solve(a, v, assume_a="pos"))(A, b).T
     quad = jnp.sum(new * (KSS @ new))
-    return new, _objective(KNS @ new, Y, lam, quad)
+    return new, _objective(KNS @ new, Y, r, lam, quad)
 
 
 @jax.jit
-def _score_candidates(K, idx, mask, alpha, Y, lam, cand_ok):
-    """H after one Newton step on S + {l}, for every training point l (inf if not allowed)."""
-    N = K.shape[0]
-    KNS, KSS, W, A, bs, z = _systems(K, idx, mask, alpha, Y, lam)
-    Ls = jnp.linalg.cholesky(A)
-    zs = z.T
+def _system_matrices(K, idx, mask, alpha, Y, r, lam):
+    """(C-1, M, M) Newton matrices of the current fit (inverted on the host: XLA:CPU's
+    batched triangular solves are slow, numpy's are not)."""
+    return _systems(K, idx, mask, alpha, Y, r, lam)[3]
 
-    def one(l):
-        kNl = K[:, l]
-        kSl = K[idx, l] * mask
 
-        def per_class(L, b, z, w):
-            u = (KNS * w[:, None]).T @ kNl / N + lam * kSl  # (M,)
-            d = jnp.sum(w * kNl * kNl) / N + lam * K[l, l]
-            e = kNl @ z / N
-            solve = lambda v: jax.scipy.linalg.cho_solve((L, True), v)  # noqa: E731
-            Minv_b, Minv_u = solve(b), solve(u)
-            s = jnp.maximum(d - u @ Minv_u, 1e-12)
-            beta = (e - u @ Minv_b) / s
-            a_new = Minv_b - Minv_u * beta
-            f_new = KNS @ a_new + kNl * beta
-            quad = a_new @ (KSS @ a_new) + 2 * beta * (kSl @ a_new) + beta * beta * K[l, l]
-            return f_new, quad
+@jax.jit
+def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
+    """H after one Newton step on S + {l}, for every training point l (inf if not allowed).
 
-        f_new, quad = jax.vmap(per_class, in_axes=(0, 0, 0, 1), out_axes=(1, 0))(Ls, bs, zs, W)
-        return _objective(f_new, Y, lam, jnp.sum(quad))
-
-    H = jax.vmap(one)(jnp.arange(N))
+    All candidates at once: per class, the bordered system's Schur complement for every
+    column l of K, with batched products (C-1, M, N) and (C-1, N, N). ``A_inv`` is the
+    inverse of ``_system_matrices`` at the same arguments.
+    """
+    KNS, KSS, W, A, b, z, n = _systems(K, idx, mask, alpha, Y, r, lam)
+    kS = K[idx] * mask[:, None]  # (M, N): K(x_s, x_l)
+    U = jnp.einsum("nm,nc,nl->cml", KNS, W, K) / n + lam * kS[None]  # (C-1, M, N)
+    d = jnp.einsum("nc,nl->cl", W, K * K) / n + lam * jnp.diagonal(K)[None]  # (C-1, N)
+    e = jnp.einsum("nl,nc->cl", K, z) / n  # (C-1, N)
+    Mb = jnp.einsum("cmk,ck->cm", A_inv, b)  # (C-1, M)
+    MU = A_inv @ U  # (C-1, M, N)
+    s = jnp.maximum(d - jnp.sum(U * MU, axis=1), 1e-12)
+    beta = (e - jnp.einsum("cml,cm->cl", U, Mb)) / s  # (C-1, N)
+    a_new = Mb[:, :, None] - MU * beta[:, None, :]  # (C-1, M, N)
+    quad = (
+        jnp.sum(a_new * jnp.einsum("mk,ckl->cml", KSS, a_new), axis=(0, 1))
+        + 2 * jnp.sum(beta * jnp.einsum("ml,cml->cl", kS, a_new), axis=0)
+        + jnp.sum(beta * beta, axis=0) * jnp.diagonal(K)
+    )  # (N,)
+    Mc = a_new.shape[1]
+    a_t = jnp.transpose(a_new, (1, 2, 0)).reshape(Mc, -1)  # (M, l * (C-1))
+    F = (KNS @ a_t).reshape(K.shape[0], K.shape[1], -1) + K[:, :, None] * beta.T[None]  # (n, l, C-1)
+    m = jnp.maximum(jnp.max(F, axis=-1), 0.0)
+    lse = m + jnp.log(jnp.exp(-m) + jnp.sum(jnp.exp(F - m[..., None]), axis=-1))  # (n, l)
+    fy = jnp.sum(F * Y[:, None, 1:], axis=-1)  # f of the true class (0 for the reference)
+    nll = -jnp.sum(r[:, None] * (fy - lse), axis=0) / n  # (l,)
+    H = nll + 0.5 * lam * quad
     return jnp.where(cand_ok, H, jnp.inf)
+
+
+def _heldout_nll(K, rows, idx, alpha, yi):
+    """Summed negative log-likelihood of rows under the fit (host-side, numpy)."""
+    F = K[np.ix_(rows, idx)] @ alpha
+    logits = np.concatenate([np.zeros((len(rows), 1)), F], 1)
+    logits -= logits.max(1, keepdims=True)
+    logp = logits - np.log(np.exp(logits).sum(1, keepdims=True))
+    return -float(logp[np.arange(len(rows)), yi[rows]].sum())
 
 
 class IVM:
@@ -158,18 +198,32 @@ class IVM:
 
     Args:
       kernel: "gak" (default, PSD) or "dtw" (``exp(-(DTW/s)^2)``, PSD-repaired).
-      sigma: kernel bandwidth; ``None`` picks it by cross-validation around
-        ``kernels.gak_sigma`` (GAK) or the median DTW distance (DTW).
-      lam: regularisation; ``None`` picks it by cross-validation.
+      sigma: kernel bandwidth; ``None`` picks it by validation among
+        ``sigma_grid`` times ``kernels.gak_sigma`` (GAK) or the median DTW distance (DTW).
+      lam: regularisation; ``None`` picks it by validation among ``lam_grid``.
       max_import: largest import set (default min(N, 100)).
       tol: relative decrease of H that stops the growth (Zhu & Hastie: 1e-3).
       refit_steps: Newton steps after each addition.
-      standardize: z-score each input dimension with the training statistics.
-      cv_folds: folds for the hyperparameter search.
+      standardize: "global" (default), "channel", "none" (or False), or (d,) int group
+        ids: see ``_series.scaling``. True means "channel" (the behaviour before 0.5).
+      cv_folds: folds for the hyperparameter search (by group when groups are given).
+      sigma_grid: bandwidth multipliers tried.
+      lam_grid: regularisers tried (a warm-started path).
       progress: show a progress bar while fitting.
+      seed: seed of the folds and of the bandwidth heuristic.
 
     Attributes (after fit): ``classes_``, ``import_indices_`` (into the training set),
-    ``params_`` (IVMParams), ``objective_`` (H per round), ``sigma_``, ``lam_``.
+    ``params_`` (IVMParams), ``objective_`` (H per round), ``sigma_``, ``lam_``,
+    ``selection_`` (held-out NLL per (sigma, lam) tried, None when both were given).
+
+    Example:
+      >>> import numpy as np
+      >>> from iamp_jax.predict import IVM
+      >>> rng = np.random.default_rng(0)
+      >>> X = [rng.normal(size=(int(n), 2)) + c for n, c in zip(rng.integers(8, 14, 20), [0, 3] * 10)]
+      >>> clf = IVM(sigma=2.0, lam=1e-3).fit(X, [0, 1] * 10)
+      >>> clf.predict(X[:4]).tolist()
+      [0, 1, 0, 1]
     """
 
     def __init__(
@@ -180,61 +234,71 @@ class IVM:
         max_import=100,
         tol=1e-3,
         refit_steps=3,
-        standardize=True,
+        standardize="global",
         cv_folds=5,
+        sigma_grid=(0.5, 1.0, 2.0),
+        lam_grid=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
         progress=False,
         seed=0,
     ):
         if kernel not in ("gak", "dtw"):
             raise ValueError(f"kernel must be 'gak' or 'dtw', got {kernel!r}.")
+        if standardize is True:
+            standardize = "channel"
+        elif standardize is False or standardize is None:
+            standardize = "none"
+        if cv_folds < 2:
+            raise ValueError(f"cv_folds must be >= 2, got {cv_folds}.")
         self.kernel, self.sigma, self.lam = kernel, sigma, lam
         self.max_import, self.tol, self.refit_steps = max_import, tol, refit_steps
-        self.standardize, self.cv_folds, self.progress, self.seed = (
-            standardize,
-            cv_folds,
-            progress,
-            seed,
-        )
-
-    # ---- input handling ---------------------------------------------------------
-
-    @staticmethod
-    def _check_X(X, name="X"):
-        X = np.asarray(X, dtype=np.float64)
-        if X.ndim == 2:
-            X = X[:, :, None]
-        if X.ndim != 3:
-            raise ValueError(
-                f"{name} must have shape (n, T, d) (or (n, T) univariate), got {X.shape}."
-            )
-        if not np.all(np.isfinite(X)):
-            raise ValueError(f"{name} contains NaN or inf; fill missing frames first.")
-        return X
-
-    def _standardize_stats(self, X):
-        if not self.standardize:
-            return np.zeros(X.shape[-1]), np.ones(X.shape[-1])
-        mean = X.reshape(-1, X.shape[-1]).mean(0)
-        scale = X.reshape(-1, X.shape[-1]).std(0)
-        return mean, np.where(scale > 1e-12, scale, 1.0)
+        self.standardize, self.cv_folds = standardize, cv_folds
+        self.sigma_grid, self.lam_grid = tuple(sigma_grid), tuple(sorted(lam_grid, reverse=True))
+        self.progress, self.seed = progress, seed
 
     # ---- fitting ------------------------------------------------------------------
 
-    def fit(self, X, y):
-        """Fit on windows X (n, T, d) with labels y (n,)."""
-        X = self._check_X(X)
+    def fit(self, X, y, lengths=None, groups=None, validation=None):
+        """Fit on windows and labels.
+
+        Args:
+          X: (n, T, d) windows (or (n, T) univariate), or a list of (T_i, d) series.
+          y: (n,) labels.
+          lengths: optional (n,) lengths of ragged windows padded to T.
+          groups: optional (n,) group ids (e.g. subjects): cross-validation folds then
+            hold out whole groups, so hyperparameters are chosen across people.
+          validation: optional ``(X_val, y_val)`` or ``(X_val, y_val, lengths_val)``:
+            choose the hyperparameters on it instead of by cross-validation (it is not
+            trained on).
+        """
+        X, lengths = as_padded(X, lengths)
         y = np.asarray(y)
-        if y.shape != (X.shape[0],):
-            raise ValueError(f"y must have shape ({X.shape[0]},), got {y.shape}.")
+        n = X.shape[0]
+        if y.shape != (n,):
+            raise ValueError(f"y must have shape ({n},), got {y.shape}.")
         self.classes_, yi = np.unique(y, return_inverse=True)
         if len(self.classes_) < 2:
             raise ValueError("IVM needs at least two classes in y.")
-        mean, scale = self._standardize_stats(X)
+        if groups is not None:
+            groups = np.asarray(groups)
+            if groups.shape != (n,):
+                raise ValueError(f"groups must have shape ({n},), got {groups.shape}.")
+        mean, scale = scaling(X, lengths, self.standardize)
         Z = (X - mean) / scale
+        val = None
+        if validation is not None:
+            Xv, yv, *lv = validation
+            Xv, lv = as_padded(Xv, lv[0] if lv else None, name="X_val")
+            if Xv.shape[-1] != X.shape[-1]:
+                raise ValueError("validation windows have a different number of channels.")
+            yv = np.asarray(yv)
+            if yv.shape != (len(Xv),) or not np.isin(yv, self.classes_).all():
+                raise ValueError("validation labels must be (n_val,) and among the training classes.")
+            val = ((Xv - mean) / scale, lv, np.searchsorted(self.classes_, yv))
         with jax.enable_x64(True):
-            sigma, lam = self._select(Z, yi)
-            K = np.asarray(self._train_gram(Z, sigma))
-            idx, alpha, hist = self._grow(K, yi, lam)
+            sigma, lam = self._select(Z, lengths, yi, groups, val)
+            K = self._train_gram(Z, lengths, Z, lengths, sigma)
+            r = np.ones(n)
+            idx, alpha, hist = self._grow(K, yi, r, lam, np.ones(n, bool))
         self.sigma_, self.lam_ = sigma, lam
         self.import_indices_ = idx
         self.objective_ = np.asarray(hist)
@@ -244,12 +308,19 @@ class IVM:
             sigma=jnp.asarray(sigma, jnp.float32),
             mean=jnp.asarray(mean, jnp.float32),
             scale=jnp.asarray(scale, jnp.float32),
+            import_lengths=None if lengths is None else jnp.asarray(lengths[idx], jnp.int32),
             kernel=self.kernel,
         )
         return self
 
-    def _train_gram(self, Z, sigma):
-        K = np.asarray(_gram(jnp.asarray(Z), jnp.asarray(Z), sigma, self.kernel), np.float64)
+    def _train_gram(self, Z, lz, Y, ly, sigma):
+        both = (lz is not None) or (ly is not None)
+        lz = np.full(len(Z), Z.shape[1]) if both and lz is None else lz
+        ly = np.full(len(Y), Y.shape[1]) if both and ly is None else ly
+        Zf, Yf = jnp.asarray(Z, jnp.float32), jnp.asarray(Y, jnp.float32)  # f32 Gram: 2x faster
+        K = np.asarray(_gram(Zf, Yf, jnp.float32(sigma), self.kernel, lz, ly), np.float64)
+        if Z is not Y:
+            return K
         K = 0.5 * (K + K.T)
         if self.kernel == "dtw":
             w, V = np.linalg.eigh(K)
@@ -263,37 +334,27 @@ class IVM:
                 K = (V * np.maximum(w, 0.0)) @ V.T
         return K
 
-    def _grow(self, K, yi, lam, max_import=None):
+    def _grow(self, K, yi, r, lam, allowed):
+        """Greedy import-set growth on the rows with weight r > 0 (candidates: allowed)."""
         N = K.shape[0]
-        C = int(yi.max()) + 1
+        C = len(self.classes_)
         Y = np.eye(C)[yi]
-        M = min(max_import or self.max_import or N, N)
+        M = min(self.max_import or N, int(allowed.sum()))
         idx = np.zeros(M, np.int32)
         mask = np.zeros(M)
         alpha = np.zeros((M, C - 1))
-        chosen = np.zeros(N, bool)
-        Kj, Yj = jnp.asarray(K), jnp.asarray(Y)
+        chosen = ~allowed
+        Kj, Yj, rj = jnp.asarray(K), jnp.asarray(Y), jnp.asarray(r, K.dtype)
         hist = [float(np.log(C))]
         bar = tqdm(total=M, desc="IVM import set", disable=not self.progress, leave=False)
         for k in range(M):
-            H = np.asarray(
-                _score_candidates(
-                    Kj,
-                    jnp.asarray(idx),
-                    jnp.asarray(mask),
-                    jnp.asarray(alpha),
-                    Yj,
-                    lam,
-                    jnp.asarray(~chosen),
-                )
-            )
+            state = (Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
+            A_inv = np.linalg.inv(np.asarray(_system_matrices(*state)))
+            H = np.asarray(_score_candidates(*state, jnp.asarray(~chosen), A_inv))
             best = int(np.argmin(H))
             idx[k], mask[k], chosen[best] = best, 1.0, True
-            h = None
-            for _ in range(self.refit_steps):
-                a, h = _newton(Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, lam)
-                alpha = np.asarray(a)
-            hist.append(float(h))
+            alpha, h = self._refit(Kj, idx, mask, alpha, Yj, rj, lam, self.refit_steps)
+            hist.append(h)
             bar.update()
             if k >= 1 and abs(hist[-2] - hist[-1]) < self.tol * abs(hist[-1]):
                 break
@@ -301,39 +362,76 @@ class IVM:
         n = int(mask.sum())
         return idx[:n].copy(), alpha[:n].copy(), hist
 
-    def _select(self, Z, yi):
-        """Bandwidth and regulariser: given values, or a k-fold CV grid search."""
+    @staticmethod
+    def _refit(Kj, idx, mask, alpha, Yj, rj, lam, steps):
+        h = None
+        for _ in range(steps):
+            a, h = _newton(Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
+            alpha = np.asarray(a)
+        return alpha, float(h)
+
+    def _folds(self, n, yi, groups):
+        rng = np.random.default_rng(self.seed)
+        if groups is not None and len(np.unique(groups)) >= 2:
+            ug = rng.permutation(np.unique(groups))
+            k = min(self.cv_folds, len(ug))
+            return [np.flatnonzero(np.isin(groups, g)) for g in np.array_split(ug, k)]
+        return [np.sort(f) for f in np.array_split(rng.permutation(n), self.cv_folds)]
+
+    def _select(self, Z, lengths, yi, groups, val):
+        """Bandwidth and regulariser: given values, or validation (see the module docstring)."""
         if self.kernel == "gak":
             base = kernels.gak_sigma(Z, seed=self.seed)
         else:
-            D = np.asarray(kernels.dtw_matrix(Z, Z))
+            D = np.asarray(kernels.dtw_matrix(Z, Z, x_lengths=lengths, y_lengths=lengths))
             base = float(np.median(D[np.triu_indices(len(Z), 1)]))
-        sigmas = [self.sigma] if self.sigma is not None else [base * f for f in (0.5, 1.0, 2.0)]
-        lams = [self.lam] if self.lam is not None else [1e-5, 1e-4, 1e-3]
+        sigmas = [self.sigma] if self.sigma is not None else [base * f for f in self.sigma_grid]
+        lams = [self.lam] if self.lam is not None else list(self.lam_grid)
+        self.selection_ = None
         if len(sigmas) == 1 and len(lams) == 1:
             return float(sigmas[0]), float(lams[0])
-        rng = np.random.default_rng(self.seed)
-        folds = np.array_split(rng.permutation(len(Z)), self.cv_folds)
-        best, best_score = None, np.inf
+        n = len(Z)
+        if val is not None:
+            Zv, lv, yv = val
+            if (lengths is None) != (lv is None) or Zv.shape[1] != Z.shape[1]:
+                T = max(Z.shape[1], Zv.shape[1])
+                pad = lambda A, L: (  # noqa: E731
+                    np.concatenate([A, np.repeat(A[:, -1:], T - A.shape[1], 1)], 1),
+                    np.full(len(A), A.shape[1], np.int32) if L is None else L,
+                )
+                (Z, lengths), (Zv, lv) = pad(Z, lengths), pad(Zv, lv)
+            Zall = np.concatenate([Z, Zv])
+            lall = None if lengths is None else np.concatenate([lengths, lv])
+            yall = np.concatenate([yi, yv])
+            splits = [np.arange(n, n + len(Zv))]
+        else:
+            Zall, lall, yall = Z, lengths, yi
+            splits = [f for f in self._folds(n, yi, groups)]
+        N = len(Zall)
+        scores = {}
+        mid = lams[len(lams) // 2]
         for s in sigmas:
-            K = self._train_gram(Z, s)
-            for lam in lams:
-                loss = 0.0
-                for f in folds:
-                    tr = np.setdiff1d(np.arange(len(Z)), f)
-                    if len(np.unique(yi[tr])) < len(np.unique(yi)):
-                        continue
-                    idx, alpha, _ = self._grow(
-                        K[np.ix_(tr, tr)], yi[tr], lam, max_import=min(self.max_import, len(tr))
-                    )
-                    Fv = K[np.ix_(f, tr[idx])] @ alpha
-                    logits = np.concatenate([np.zeros((len(f), 1)), Fv], 1)
-                    logits -= logits.max(1, keepdims=True)
-                    logp = logits - np.log(np.exp(logits).sum(1, keepdims=True))
-                    loss -= logp[np.arange(len(f)), yi[f]].sum()
-                if loss < best_score:
-                    best, best_score = (float(s), float(lam)), loss
-        return best
+            K = self._train_gram(Zall, lall, Zall, lall, s)
+            Kj, Yj = jnp.asarray(K), jnp.asarray(np.eye(len(self.classes_))[yall])
+            for f in splits:
+                train = np.arange(N) < n  # the validation rows are never trained on
+                train[f] = False
+                if len(np.unique(yall[train])) < len(self.classes_):
+                    continue
+                r = train.astype(np.float64)
+                idx, alpha, _ = self._grow(K, yall, r, mid, train)
+                mask = np.ones(len(idx))
+                for lam in lams:  # a warm-started regularisation path on this import set
+                    alpha, _ = self._refit(Kj, idx, mask, alpha, Yj, jnp.asarray(r), lam, 4)
+                    nll = _heldout_nll(K, f, idx, alpha, yall)
+                    scores[(float(s), float(lam))] = scores.get((float(s), float(lam)), 0.0) + nll
+        if not scores:
+            raise ValueError(
+                "every validation fold lacks a class in its training part; pass sigma and "
+                "lam, fewer cv_folds, or more data per class."
+            )
+        self.selection_ = scores
+        return min(scores, key=scores.get)
 
     # ---- prediction -----------------------------------------------------------------
 
@@ -341,18 +439,24 @@ class IVM:
         if not hasattr(self, "params_"):
             raise ValueError("this IVM is not fitted yet; call fit(X, y) first.")
 
-    def predict_proba(self, X):
-        """(n, C) class probabilities, columns in the order of ``classes_``."""
+    def predict_proba(self, X, lengths=None):
+        """(n, C) class probabilities, columns in the order of ``classes_``.
+
+        Args:
+          X: (n, T, d) windows, or a list of (T_i, d) series.
+          lengths: optional (n,) lengths of ragged windows padded to T.
+        """
         self._check_fitted()
-        X = self._check_X(X)
+        X, lengths = as_padded(X, lengths)
         if X.shape[-1] != self.params_.import_X.shape[-1]:
             raise ValueError(
                 f"X has {X.shape[-1]} dimensions, the IVM was fitted on "
                 f"{self.params_.import_X.shape[-1]}."
             )
-        return np.asarray(jax.jit(ivm_predict_proba)(self.params_, X.astype(np.float32)))
+        li = None if lengths is None else jnp.asarray(lengths)
+        return np.asarray(jax.jit(ivm_predict_proba)(self.params_, X.astype(np.float32), li))
 
-    def predict(self, X):
+    def predict(self, X, lengths=None):
         """(n,) most probable class labels."""
         self._check_fitted()
-        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        return self.classes_[np.argmax(self.predict_proba(X, lengths), axis=1)]

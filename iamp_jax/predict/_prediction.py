@@ -67,6 +67,10 @@ class HumanPrediction:
         """Time of the last predicted frame, ``n_f dt``, s."""
         return self.mean.shape[1] * self.dt
 
+    def mixture_mean(self) -> jax.Array:
+        """(n_f, J, 3) the eq. 4 mixture mean ``sum_c p(c) mean_c``, m."""
+        return jnp.einsum("a,a...->...", jnp.asarray(self.action_proba), jnp.asarray(self.mean))
+
     def growth(self, t) -> jax.Array:
         """D(t) (..., J, 3), m^2: variance added over t seconds (0 without a model)."""
         t = jnp.asarray(t, jnp.asarray(self.mean).dtype)[..., None, None]

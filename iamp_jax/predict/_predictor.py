@@ -1,27 +1,36 @@
 """IntentionPredictor: IVM + SPGP + temporal coherence combined per eq. 4 (paper IV.B).
 
-Training (``fit``) collects windows ``(F_prev, p, c, xi_next)`` from a MotionDatabase. It
-then trains:
-- one IVM per progress state p, for p(c | F_prev, p) (eq. 3);
-- one SPGP per (p, c), for p(xi_next | F_prev, p, c) (eq. 2), predicting the
-  displacement from the current pose;
+Training (``fit``) collects windows ``(F_prev, p, c, xi_next)`` from a MotionDatabase,
+featurised from each window alone (``human.window_features``, the same function the
+online path calls; DESIGN.md 5.16). It then trains:
+- the physical prior, constant velocity damped per lead time (``damped_velocity``): the
+  gains and the number of velocity frames are fitted by least squares on all training
+  windows;
+- one IVM per progress state p, for p(c | F_prev, p) (eq. 3), on class-balanced windows,
+  its bandwidth and regulariser chosen by cross-validation across subjects;
+- one SPGP per (p, c), for p(xi_next | F_prev, p, c) (eq. 2), predicting the residual of
+  the future poses over the physical prior (so it can only add information);
 - the temporal-coherence histograms (eq. 1).
+Both models scale their inputs per group of feature channels (positions, velocities,
+accelerations, object offsets; ``human.feature_groups``), which does not inflate
+near-constant channels.
 
 Prediction (``predict``) runs in three steps:
-1. Fill and featurise the last n_p frames.
+1. Fill and featurise the last n_p frames (``human.window_features``).
 2. Run one jitted function per progress state (static shapes): the IVM, the A stacked
-   SPGPs and the mixture weights.
+   SPGPs on top of the prior, and the mixture weights.
 3. Return a HumanPrediction.
 
 Fallbacks (reported in ``HumanPrediction.source``):
 - An unseen progress state uses the nearest seen state (fewest differing action counts).
 - A single-class state has ``p(c) = 1`` for its only action (before the catch-all).
 - An action unseen at p (no training window of it there) is a catch-all hypothesis: it
-  holds the anchor pose with the broad variance ``catchall_factor`` (4) times the pooled
-  mean-square displacement per channel (plus the sensing variance), and the unseen
+  follows the physical prior (damped constant velocity) with the broad variance
+  ``catchall_factor`` (4) times the pooled mean-square displacement or residual over the
+  prior per channel, whichever is larger (plus the sensing variance), and the unseen
   actions share the weight ``unseen_weight`` (0.02); the seen ones are scaled by
   ``1 - unseen_weight``, so ``action_proba`` sums to 1. An action seen too rarely for an
-  SPGP (one window) holds the pose with the pooled displacement variance.
+  SPGP (one window) follows the prior with the pooled residual variance.
 Untracked frames in the window are filled by interpolation (``human.fill_invalid``); a
 window with no tracked frame at all raises ValueError.
 
@@ -67,8 +76,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._archive import read_archive, write_archive
-from ..human import FeatureConfig, MotionDatabase, fill_invalid, frame_features, windows
+from ..human import FeatureConfig, MotionDatabase, feature_groups, window_features, windows
 from ..task import progress_key, progress_states
+from ._baselines import damped_velocity, fit_gains
 from ._coherence import TemporalCoherence
 from ._ivm import IVM, IVMParams, ivm_predict_proba
 from ._prediction import HumanPrediction, _growth
@@ -77,8 +87,9 @@ from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
-PREDICTOR_FORMAT_VERSION = 2
-"""2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
+PREDICTOR_FORMAT_VERSION = 3
+"""3: window-only features with relative positions, the damped-velocity prior (gains);
+2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
 _KIND = "iamp_jax.IntentionPredictor"
 
 
@@ -96,8 +107,12 @@ class PredictorConfig:
     ivm_sigma: float | None = None
     ivm_lam: float | None = None
     ivm_max_import: int = 60
+    ivm_cv_folds: int = 3
+    """Cross-validation folds of the IVM's hyperparameter search (by subject)."""
     max_windows: int = 400
-    """Windows per model (uniform subsample; bounds training time)."""
+    """Windows per model (class-balanced for the IVMs; bounds training time)."""
+    velocity_frames: tuple[int, ...] = (2, 3, 4, 6)
+    """Candidate frame counts of the prior's velocity fit (chosen on the training data)."""
     progress: bool = True
     seed: int = 0
     calibrate: bool = False
@@ -147,6 +162,8 @@ class _Calibration:
     """(n_f, J, 3) variance of a catch-all hypothesis (sensing included), m^2."""
     unseen_weight: jax.Array
     """() total weight of the catch-all hypotheses."""
+    gain: jax.Array
+    """(n_f,) gains of the damped-velocity prior per lead time."""
 
 
 @jax.tree_util.register_dataclass
@@ -166,14 +183,13 @@ class _StateModel:
 
 def _online(
     model: _StateModel, cal: _Calibration, positions, valid, objects, next_table, *, fps, hands,
-    cfg, A,
+    cfg, A, vel_frames,
 ):  # fmt: skip
     """The jitted online path for one progress state (eqs. 1-4 and the variance model)."""
-    pos = fill_invalid(positions, valid)
+    F, pos = window_features(positions, valid, fps, objects, hands, cfg)  # (n_p, D)
     n_p, J = pos.shape[:2]
     last = jnp.max(jnp.where(valid, jnp.arange(n_p)[:, None], -1), axis=0)  # (J,)
     age = (n_p - 1 - jnp.min(last)).astype(pos.dtype) / fps  # the stalest joint's anchor
-    F = frame_features(pos, fps, objects, hands, cfg)  # (n_p, D)
     if model.ivm is None:
         proba = jnp.zeros(A).at[model.class_index[0]].set(1.0)
     else:
@@ -189,7 +205,8 @@ def _online(
     var_d = jnp.where(model.has_spgp[:, None], var_d, model.pooled_var[None])
     mean_d = jnp.where(model.has_spgp[:, None], mean_d, 0.0)
     n_f = cfg.n_f
-    mean = pos[-1][None, None] + mean_d.reshape(A, n_f, J, 3)
+    prior = damped_velocity(pos, n_f, fps, cal.gain, vel_frames)  # (n_f, J, 3)
+    mean = prior[None] + mean_d.reshape(A, n_f, J, 3)
     aged = _growth(cal.growth_coef, cal.growth_power, age)  # (J, 3) D(anchor age)
     motion = var_d.reshape(A, n_f, J, 3) + aged
     var = motion * cal.scale[:, None, None] + cal.sensing_var
@@ -213,6 +230,30 @@ def _pad_stack(params: list[SPGPParams]) -> SPGPParams:
 
     padded = [pad(p) for p in params]
     return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *padded)
+
+
+_SIZE_BUCKET = 16
+
+
+def _balanced(idx, labels, n_max: int, rng) -> np.ndarray:
+    """A subsample of the windows idx: at most n_max, as equal per class as they allow.
+
+    Without labels, a uniform subsample. Sizes above 32 are rounded down to a multiple
+    of 16, so that models of similar groups share one compiled training program.
+    """
+    n = min(len(idx), n_max)
+    if n > 2 * _SIZE_BUCKET:
+        n -= n % _SIZE_BUCKET
+    if labels is None or n == len(idx):
+        return np.sort(rng.choice(idx, n, replace=False)) if n < len(idx) else idx
+    classes, counts = np.unique(labels, return_counts=True)
+    quota = np.zeros(len(classes), int)
+    left = n
+    for i, k in enumerate(np.argsort(counts)):  # water-filling: small classes keep all
+        quota[k] = min(counts[k], left // (len(classes) - i))
+        left -= quota[k]
+    pick = [rng.choice(idx[labels == c], q, replace=False) for c, q in zip(classes, quota)]
+    return np.sort(np.concatenate(pick))
 
 
 class IntentionPredictor:
@@ -250,37 +291,49 @@ class IntentionPredictor:
             ):
                 raise ValueError("all demonstrations must share the same object layout.")
         W = windows(db, db.skeleton, fc)
+        fps = float(db[0].fps)
         prog = np.concatenate(
             [progress_states(d.labels, A)[W.frame[W.demo == i]] for i, d in enumerate(db)]
         )
         cur = np.concatenate([d.labels[W.frame[W.demo == i]] for i, d in enumerate(db)])
+        subject = np.array([db[i].subject for i in W.demo])
+        # the physical prior: damped constant velocity, frames and gains by least squares
+        best = None
+        for k in cfg.velocity_frames:
+            g = fit_gains(W.pose, W.xi_next, fps, k)
+            prior = np.asarray(damped_velocity(W.pose, fc.n_f, fps, g, k))
+            err = float(np.mean((prior - W.xi_next) ** 2))
+            if best is None or err < best[0]:
+                best = (err, k, g, prior)
+        _, self.velocity_frames_, gain, prior = best
         disp = (W.xi_next - W.xi_now[:, None]).reshape(len(cur), -1)
+        resid = (W.xi_next - prior).reshape(len(cur), -1)
+        groups, _ = feature_groups(
+            fc, db.skeleton.n_joints, len(db.skeleton.hands), 0 if objects is None else len(objects)
+        )
         self.coherence_ = TemporalCoherence(A).fit([d.labels for d in db])
         keys = [progress_key(p) for p in prog]
         rng = np.random.default_rng(cfg.seed)
-
-        def subsample(idx):
-            if len(idx) <= cfg.max_windows:
-                return idx
-            return np.sort(rng.choice(idx, cfg.max_windows, replace=False))
-
         states = sorted(set(keys))
         models, tables = {}, {}
         bar = tqdm(states, desc="IntentionPredictor", disable=not cfg.progress)
-        pooled_var = disp.var(0) + 1e-6
+        pooled_var = resid.var(0) + 1e-6
+        key_arr = np.array([hash(k) for k in keys])
         for key in bar:
-            idx = np.flatnonzero([k == key for k in keys])
+            idx = np.flatnonzero(key_arr == hash(key))
             classes = np.unique(cur[idx])
             ivm = None
             if len(classes) > 1:
-                sel = subsample(idx)
+                sel = _balanced(idx, cur[idx], cfg.max_windows, rng)
                 clf = IVM(
                     kernel=cfg.ivm_kernel,
                     sigma=cfg.ivm_sigma,
                     lam=cfg.ivm_lam,
                     max_import=cfg.ivm_max_import,
+                    standardize=groups,
+                    cv_folds=cfg.ivm_cv_folds,
                     seed=cfg.seed,
-                ).fit(W.F_prev[sel], cur[sel])
+                ).fit(W.F_prev[sel], cur[sel], groups=subject[sel])
                 ivm, classes = clf.params_, clf.classes_
             spgps, has = [], np.zeros(A, bool)
             template = None
@@ -289,15 +342,16 @@ class IntentionPredictor:
                 if len(ic) < 2:
                     spgps.append(None)
                     continue
-                sel = subsample(ic)
+                sel = _balanced(ic, None, cfg.max_windows, rng)
                 X = W.F_prev[sel]
                 X = X.reshape(len(X), -1) if cfg.spgp_kernel == "se" else X
                 m = SPGP(
                     kernel=cfg.spgp_kernel,
                     n_pseudo=cfg.n_pseudo,
                     steps=cfg.spgp_steps,
+                    standardize=groups,
                     seed=cfg.seed,
-                ).fit(X, disp[sel])
+                ).fit(X, resid[sel])
                 spgps.append(m.params_)
                 template = template or m.params_
                 has[c] = True
@@ -313,12 +367,13 @@ class IntentionPredictor:
             tables[key] = jnp.asarray(nt, jnp.float32)
         self.models_, self.next_tables_ = models, tables
         self.config_, self.skeleton_, self.action_names_ = cfg, db.skeleton, db.action_names
-        self.fps_ = float(db[0].fps)
+        self.fps_ = fps
         self.objects_ = None if objects is None else jnp.asarray(objects, jnp.float32)
         self._compiled = {}
         sensing = _sensing_var(db, cfg)
         coef, power = _fit_growth(db, cfg, sensing)
-        catchall = cfg.catchall_factor * np.mean(disp**2, 0).reshape(fc.n_f, -1, 3) + sensing
+        spread = np.maximum(np.mean(disp**2, 0), np.mean(resid**2, 0))  # hold or prior error
+        catchall = cfg.catchall_factor * spread.reshape(fc.n_f, -1, 3) + sensing
         f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
         self.calibration_ = _Calibration(
             sensing_var=f32(sensing),
@@ -327,6 +382,7 @@ class IntentionPredictor:
             scale=jnp.ones(fc.n_f, jnp.float32),
             catchall_var=f32(catchall),
             unseen_weight=f32(cfg.unseen_weight),
+            gain=f32(gain),
         )
         self.calibration_report_ = None
         if cfg.calibrate:
@@ -355,13 +411,15 @@ class IntentionPredictor:
         best = min(self.models_, key=lambda k: (np.abs(np.asarray(k) - p).sum(), k))
         return best, "nearest-progress"
 
-    def predict(self, positions, progress, valid=None) -> HumanPrediction:
+    def predict(self, positions, progress, valid=None, objects=None) -> HumanPrediction:
         """Predict from the last n_p tracked frames.
 
         Args:
           positions: (n_p, J, 3) joint positions, m (NaN allowed where untracked).
           progress: (A,) counts of completed actions (the progress state p).
           valid: optional (n_p, J) bool tracking mask (default: finite positions).
+          objects: optional (O, 3) current object positions, m (default: the training
+            layout); objects move when the robot delivers them. Traced: no recompile.
 
         Returns:
           HumanPrediction with per-action means and variances over the next n_f frames.
@@ -394,14 +452,24 @@ class IntentionPredictor:
             fn = jax.jit(
                 lambda m, c, x, v, o, t: _online(
                     m, c, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands,
-                    cfg=cfg.features, A=A,
+                    cfg=cfg.features, A=A, vel_frames=self.velocity_frames_,
                 )
             )  # fmt: skip
             self._compiled[key] = fn
         pos = np.where(valid[..., None], positions, 0.0)
         cal = self.calibration_
+        obj = self.objects_
+        if objects is not None:
+            if obj is None:
+                raise ValueError("this predictor was trained without objects; omit objects.")
+            obj = np.asarray(objects, np.float32)
+            if obj.shape != self.objects_.shape or not np.all(np.isfinite(obj)):
+                raise ValueError(
+                    f"objects must be finite with shape {tuple(self.objects_.shape)} (the "
+                    f"training layout), got {obj.shape}."
+                )
         proba, nxt, mean, var, anchor, age = fn(
-            self.models_[key], cal, pos, valid, self.objects_, self.next_tables_[key]
+            self.models_[key], cal, pos, valid, obj, self.next_tables_[key]
         )
         return HumanPrediction(
             proba,
@@ -442,6 +510,7 @@ class IntentionPredictor:
             skeleton=dataclasses.asdict(self.skeleton_),
             action_names=list(self.action_names_),
             fps=self.fps_,
+            velocity_frames=self.velocity_frames_,
             states=states,
             has_objects=self.objects_ is not None,
             calibration_report=self.calibration_report_,
@@ -465,6 +534,7 @@ class IntentionPredictor:
         self.skeleton_ = Skeleton.from_dict(header["skeleton"])
         self.action_names_ = tuple(header["action_names"])
         self.fps_ = header["fps"]
+        self.velocity_frames_ = int(header["velocity_frames"])
         self.objects_ = jnp.asarray(arrays["objects"]) if header["has_objects"] else None
         self.models_, self.next_tables_, self._compiled = {}, {}, {}
         for i, st in enumerate(header["states"]):

@@ -19,6 +19,13 @@ kernel they are optimised too. Prediction is precomputed down to two matrix prod
 ``Q = K_uu^-1 - (K_uu + K_uf diag(1/nu) K_fu)^-1`` (the FITC predictive equations). That
 is the latent variance (of the mean function); ``spgp_predict(..., noise=True)`` adds the
 learned noise variance and gives the predictive variance of a new observation.
+
+Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
+for all channels, or one per group of channels) and may be ragged (a list of series, or
+``lengths``): the "gak" kernel aligns them as they are; the "se" kernel takes them
+resampled to ``resample_length`` frames (default: the longest training series). The
+optimiser is one jitted ``lax.scan`` at module level, so fits of equal shapes share one
+compiled program.
 """
 
 from __future__ import annotations
@@ -31,9 +38,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from jax.scipy.linalg import cho_solve, solve_triangular
-from tqdm.auto import tqdm
 
 from .. import kernels
+from ._series import as_padded, resample, scaling
 
 __all__ = ["SPGP", "SPGPParams", "spgp_predict"]
 
@@ -63,22 +70,24 @@ class SPGPParams:
     """(M, M) predictive variance matrix."""
     noise_var: jax.Array | None = None
     """() learned noise variance of the standardised outputs (floor included)."""
+    Z_lengths: jax.Array | None = None
+    """(M,) int lengths of ragged GAK pseudo-inputs (None: all full length)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
 
 
 @partial(jax.jit, static_argnames="kernel")
-def _cov(X, Y, log_amp, log_width, kernel: str):
+def _cov(X, Y, log_amp, log_width, kernel: str, x_lengths=None, y_lengths=None):
     amp = jnp.exp(log_amp)
     width = jnp.exp(log_width)
     if kernel == "gak":
-        return amp * kernels.gak_matrix(X, Y, width)
+        return amp * kernels.gak_matrix(X, Y, width, x_lengths=x_lengths, y_lengths=y_lengths)
     x = X.reshape(X.shape[0], -1)
     y = Y.reshape(Y.shape[0], -1)
     d2 = jnp.sum(x * x, 1)[:, None] + jnp.sum(y * y, 1)[None, :] - 2 * x @ y.T
     return amp * jnp.exp(-0.5 * jnp.maximum(d2, 0.0) / (width * width))
 
 
-def spgp_predict(params: SPGPParams, X, noise: bool = False):
+def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None):
     """Predictive mean and variance per channel (eq. 2).
 
     Args:
@@ -87,12 +96,18 @@ def spgp_predict(params: SPGPParams, X, noise: bool = False):
       noise: False (default): the latent FITC variance of the mean function. True: plus
         the learned noise variance ``noise_var * y_scale^2``, the predictive variance of
         a new target.
+      lengths: optional (S,) int lengths of ragged GAK inputs (the "se" kernel takes
+        inputs already resampled; see ``SPGP.predict``).
 
     Returns:
       ``(mean (S, P), var (S, P))`` in the units of the targets (and their squares).
     """
     Zx = (jnp.asarray(X) - params.x_mean) / params.x_scale
-    Ksu = _cov(Zx, params.Z, params.log_amp, params.log_width, params.kernel)
+    lx, lz = lengths, params.Z_lengths
+    if params.kernel == "gak" and (lx is None) != (lz is None):
+        lx = jnp.full(Zx.shape[0], Zx.shape[1], jnp.int32) if lx is None else lx
+        lz = jnp.full(params.Z.shape[0], params.Z.shape[1], jnp.int32) if lz is None else lz
+    Ksu = _cov(Zx, params.Z, params.log_amp, params.log_width, params.kernel, lx, lz)
     mean = Ksu @ params.W
     latent = jnp.exp(params.log_amp) - jnp.sum((Ksu @ params.Q) * Ksu, axis=1)
     latent = jnp.maximum(latent, 0.0)
@@ -117,6 +132,41 @@ def _farthest_points(X, M, seed):
     return np.array(chosen)
 
 
+def _lml(theta, Z, Xs, Ys, lz, lx, noise_floor, kernel):
+    Kuu = _cov(Z, Z, theta["log_amp"], theta["log_width"], kernel, lz, lz)
+    Kuf = _cov(Z, Xs, theta["log_amp"], theta["log_width"], kernel, lz, lx)
+    kff = jnp.full(Xs.shape[0], jnp.exp(theta["log_amp"]))
+    noise = jnp.exp(theta["log_noise"]) + noise_floor
+    return kernels.fitc_log_marginal_likelihood(Kuu, Kuf, kff, Ys, noise, jitter=1e-6)
+
+
+@partial(jax.jit, static_argnames=("kernel", "steps", "learn_pseudo", "learn_width"))
+def _optimise(theta, Z, Xs, Ys, lz, lx, lr, noise_floor, *, kernel, steps, learn_pseudo,
+              learn_width):  # fmt: skip
+    """Adam on the per-datum negative FITC marginal likelihood: one scan, one compile."""
+    scale = 1.0 / Ys.size
+
+    def loss(params):
+        th, z = params
+        if not learn_width:
+            th = dict(th, log_width=jax.lax.stop_gradient(th["log_width"]))
+        z = z if learn_pseudo else jax.lax.stop_gradient(z)
+        return -_lml(th, z, Xs, Ys, lz, lx, noise_floor, kernel) * scale
+
+    opt = optax.adam(lr)
+    params = (theta, Z)
+
+    def step(carry, _):
+        params, state = carry
+        g = jax.grad(loss)(params)
+        upd, state = opt.update(g, state)
+        return (optax.apply_updates(params, upd), state), None
+
+    (params, _), _ = jax.lax.scan(step, (params, opt.init(params)), None, length=steps)
+    theta, Z = params
+    return theta, Z, _lml(theta, Z, Xs, Ys, lz, lx, noise_floor, kernel)
+
+
 class SPGP:
     """Multi-output FITC regression with learned hyperparameters.
 
@@ -128,7 +178,11 @@ class SPGP:
       learn_pseudo: also optimise the pseudo-inputs ("se" only).
       sigma_grid: GAK sigma multipliers of ``kernels.gak_sigma`` tried ("gak" only).
       noise_floor: lower bound on the noise variance of the standardised outputs.
-      progress: show a progress bar.
+      standardize: input scaling, "global" (default), "channel", "none" or (d,) int group
+        ids (``_series.scaling``); True means "channel".
+      resample_length: frames that ragged series are resampled to for the "se" kernel
+        (default: the longest training series).
+      progress: unused (kept for compatibility; the optimiser is one compiled scan).
       seed: seed of the pseudo-input choice.
     """
 
@@ -141,6 +195,8 @@ class SPGP:
         learn_pseudo=False,
         sigma_grid=(0.1, 0.3, 1.0),
         noise_floor=1e-4,
+        standardize="global",
+        resample_length=None,
         progress=False,
         seed=0,
     ):
@@ -148,6 +204,10 @@ class SPGP:
             raise ValueError(f"kernel must be 'gak' or 'se', got {kernel!r}.")
         if learn_pseudo and kernel != "se":
             raise ValueError("learn_pseudo=True needs kernel='se'.")
+        if standardize is True:
+            standardize = "channel"
+        elif standardize is False or standardize is None:
+            standardize = "none"
         self.kernel, self.n_pseudo, self.steps, self.learning_rate = (
             kernel,
             n_pseudo,
@@ -155,23 +215,39 @@ class SPGP:
             learning_rate,
         )
         self.learn_pseudo, self.sigma_grid, self.noise_floor = learn_pseudo, sigma_grid, noise_floor
+        self.standardize, self.resample_length = standardize, resample_length
         self.progress, self.seed = progress, seed
 
-    def _inputs(self, X, name="X"):
-        X = np.asarray(X, np.float64)
-        if self.kernel == "gak" and X.ndim == 2:
-            X = X[:, :, None]
-        if self.kernel == "gak" and X.ndim != 3:
-            raise ValueError(f"{name} must be windows (N, T, d) for kernel='gak', got {X.shape}.")
-        if self.kernel == "se" and X.ndim == 1:
-            X = X[:, None]
-        if not np.all(np.isfinite(X)):
-            raise ValueError(f"{name} contains NaN or inf; fill missing frames first.")
-        return X
+    def _inputs(self, X, lengths=None, name="X", fit=False):
+        """(X, lengths) ready for the kernel: padded series ("gak") or vectors ("se")."""
+        if self.kernel == "se" and not isinstance(X, (list, tuple)) and lengths is None:
+            X = np.asarray(X, np.float64)
+            if X.ndim == 1:
+                X = X[:, None]
+            if not np.all(np.isfinite(X)):
+                raise ValueError(f"{name} contains NaN or inf; fill missing frames first.")
+            return (X, None) if X.ndim == 2 else (X.reshape(len(X), -1), None)
+        X, lengths = as_padded(X, lengths, name)
+        if self.kernel == "gak":
+            return X, lengths
+        if fit:
+            L = X.shape[1] if lengths is None else int(lengths.max())
+            self.resample_length_ = int(self.resample_length or L)
+        X = resample(X, lengths, self.resample_length_)
+        return X.reshape(len(X), -1), None
 
-    def fit(self, X, Y):
-        """Fit on inputs X (N, T, d) ("gak") or (N, D) ("se") and targets Y (N,) or (N, P)."""
-        X = self._inputs(X)
+    def fit(self, X, Y, lengths=None):
+        """Fit on inputs and targets.
+
+        Args:
+          X: (N, T, d) windows or a list of (T_i, d) series ("gak", or "se" after
+            resampling), or (N, D) vectors ("se").
+          Y: (N,) or (N, P) targets.
+          lengths: optional (N,) lengths of ragged windows padded to T.
+        """
+        if self.kernel == "se" and isinstance(X, np.ndarray) and X.ndim == 3 and lengths is None:
+            self.resample_length_ = X.shape[1]
+        X, lengths = self._inputs(X, lengths, fit=True)
         Y = np.asarray(Y, np.float64)
         Y = Y[:, None] if Y.ndim == 1 else Y.reshape(len(Y), -1)
         if len(Y) != len(X):
@@ -180,13 +256,15 @@ class SPGP:
             raise ValueError("SPGP needs at least two training points.")
         if not np.all(np.isfinite(Y)):
             raise ValueError("Y contains NaN or inf.")
-        axes = tuple(range(X.ndim - 1))
-        x_mean = X.mean(axis=axes)
-        x_scale = np.where(X.std(axis=axes) > 1e-12, X.std(axis=axes), 1.0)
+        mode = self.standardize
+        if not isinstance(mode, str) and self.kernel == "se" and len(mode) != X.shape[-1]:
+            mode = np.tile(np.asarray(mode), X.shape[-1] // len(mode))  # groups per frame
+        x_mean, x_scale = scaling(X, lengths, mode)
         y_mean, y_scale = Y.mean(0), np.where(Y.std(0) > 1e-12, Y.std(0), 1.0)
         Xs, Ys = (X - x_mean) / x_scale, (Y - y_mean) / y_scale
         M = min(self.n_pseudo, len(X))
         Zi = _farthest_points(Xs, M, self.seed)
+        lz = None if lengths is None else lengths[Zi]
         with jax.enable_x64(True):
             if self.kernel == "gak":
                 base = kernels.gak_sigma(Xs, seed=self.seed)
@@ -200,11 +278,26 @@ class SPGP:
                 widths = [float(np.median(d[d > 0])) if np.any(d > 0) else 1.0]
             best = None
             for w in widths:
-                theta, Z, lml = self._optimise(Xs, Ys, Xs[Zi], np.log(w))
+                theta = dict(
+                    log_amp=jnp.asarray(0.0),
+                    log_noise=jnp.asarray(np.log(0.1)),
+                    log_width=jnp.asarray(float(np.log(w))),
+                )
+                theta, Z, lml = _optimise(
+                    theta, jnp.asarray(Xs[Zi]), jnp.asarray(Xs), jnp.asarray(Ys), lz, lengths,
+                    self.learning_rate, self.noise_floor, kernel=self.kernel, steps=self.steps,
+                    learn_pseudo=self.learn_pseudo, learn_width=self.kernel == "se",
+                )  # fmt: skip
+                lml = float(lml)
+                if not np.isfinite(lml):
+                    raise ValueError(
+                        "SPGP training diverged (non-finite marginal likelihood); "
+                        "lower learning_rate or raise noise_floor."
+                    )
                 if best is None or lml > best[2]:
                     best = (theta, Z, lml)
             theta, Z, lml = best
-            W, Q = self._predictive(Xs, Ys, Z, theta)
+            W, Q = self._predictive(Xs, Ys, Z, theta, lz, lengths)
         f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
         self.log_marginal_likelihood_ = float(lml)
         self.noise_var_ = float(np.exp(theta["log_noise"]) + self.noise_floor)
@@ -219,66 +312,14 @@ class SPGP:
             W=f32(W),
             Q=f32(Q),
             noise_var=f32(self.noise_var_),
+            Z_lengths=None if lz is None else jnp.asarray(lz, jnp.int32),
             kernel=self.kernel,
         )
         return self
 
-    def _lml(self, theta, Z, Xs, Ys):
-        Kuu = _cov(Z, Z, theta["log_amp"], theta["log_width"], self.kernel)
-        Kuf = _cov(Z, Xs, theta["log_amp"], theta["log_width"], self.kernel)
-        kff = jnp.full(Xs.shape[0], jnp.exp(theta["log_amp"]))
-        noise = jnp.exp(theta["log_noise"]) + self.noise_floor
-        return kernels.fitc_log_marginal_likelihood(Kuu, Kuf, kff, Ys, noise, jitter=1e-6)
-
-    def _optimise(self, Xs, Ys, Z0, log_width):
-        theta = dict(
-            log_amp=jnp.asarray(0.0),
-            log_noise=jnp.asarray(np.log(0.1)),
-            log_width=jnp.asarray(float(log_width)),
-        )
-        Z = jnp.asarray(Z0)
-        learn_width = self.kernel == "se"
-        Xj, Yj = jnp.asarray(Xs), jnp.asarray(Ys)
-        scale = 1.0 / Ys.size  # per-datum objective for a steady step size
-
-        def loss(params):
-            th, z = params
-            if not learn_width:
-                th = dict(th, log_width=jax.lax.stop_gradient(th["log_width"]))
-            return (
-                -self._lml(th, z if self.learn_pseudo else jax.lax.stop_gradient(z), Xj, Yj) * scale
-            )
-
-        opt = optax.adam(self.learning_rate)
-        params = (theta, Z)
-        state = opt.init(params)
-
-        @jax.jit
-        def step(params, state):
-            val, g = jax.value_and_grad(loss)(params)
-            upd, state = opt.update(g, state)
-            return optax.apply_updates(params, upd), state, val
-
-        bar = tqdm(
-            range(self.steps),
-            desc="SPGP marginal likelihood",
-            disable=not self.progress,
-            leave=False,
-        )
-        for _ in bar:
-            params, state, val = step(params, state)
-        theta, Z = params
-        lml = float(self._lml(theta, Z, Xj, Yj))
-        if not np.isfinite(lml):
-            raise ValueError(
-                "SPGP training diverged (non-finite marginal likelihood); "
-                "lower learning_rate or raise noise_floor."
-            )
-        return theta, Z, lml
-
-    def _predictive(self, Xs, Ys, Z, theta):
-        Kuu = _cov(Z, Z, theta["log_amp"], theta["log_width"], self.kernel)
-        Kuf = _cov(Z, jnp.asarray(Xs), theta["log_amp"], theta["log_width"], self.kernel)
+    def _predictive(self, Xs, Ys, Z, theta, lz=None, lx=None):
+        Kuu = _cov(Z, Z, theta["log_amp"], theta["log_width"], self.kernel, lz, lz)
+        Kuf = _cov(Z, jnp.asarray(Xs), theta["log_amp"], theta["log_width"], self.kernel, lz, lx)
         M = Kuu.shape[0]
         Kuu = Kuu + 1e-6 * jnp.mean(jnp.diagonal(Kuu)) * jnp.eye(M)
         Luu = jnp.linalg.cholesky(Kuu)
@@ -296,19 +337,25 @@ class SPGP:
         if not hasattr(self, "params_"):
             raise ValueError("this SPGP is not fitted yet; call fit(X, Y) first.")
 
-    def predict(self, X, noise: bool = False):
+    def predict(self, X, noise: bool = False, lengths=None):
         """(mean (S, P), var (S, P)): predictive moments per output channel.
 
         ``var`` is the latent variance, or with ``noise=True`` latent plus learned noise.
+        X is shaped like the training inputs (ragged series as a list or with lengths).
         """
         self._check_fitted()
-        X = self._inputs(X)
-        if X.shape[1:] != self.params_.Z.shape[1:]:
+        X, lengths = self._inputs(X, lengths)
+        if self.kernel == "se" and X.shape[1:] != self.params_.Z.shape[1:]:
             raise ValueError(
                 f"X rows have shape {X.shape[1:]}, the SPGP was fitted on "
                 f"{self.params_.Z.shape[1:]}."
             )
+        if self.kernel == "gak" and X.shape[-1] != self.params_.Z.shape[-1]:
+            raise ValueError(
+                f"X has {X.shape[-1]} channels, the SPGP was fitted on {self.params_.Z.shape[-1]}."
+            )
+        li = None if lengths is None else jnp.asarray(lengths)
         mean, var = jax.jit(spgp_predict, static_argnums=2)(
-            self.params_, X.astype(np.float32), bool(noise)
+            self.params_, X.astype(np.float32), bool(noise), li
         )
         return np.asarray(mean), np.asarray(var)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..human import MotionDatabase, fill_invalid
+from ..human import MotionDatabase, fill_demonstration
 from ._calibration import hdr_level
 
 if TYPE_CHECKING:
@@ -65,7 +65,7 @@ def _fit_growth(db: MotionDatabase, cfg: PredictorConfig, sensing) -> tuple[np.n
     msd = np.zeros((n_f, J, 3))
     count = np.zeros(n_f)
     for d in db:
-        x = d.truth if have_truth else np.asarray(fill_invalid(d.positions, d.valid))
+        x = d.truth if have_truth else fill_demonstration(d)
         for k in range(1, n_f + 1):
             if len(x) > k:
                 msd[k - 1] += np.sum((x[k:] - x[:-k]) ** 2, 0)
@@ -101,7 +101,7 @@ def _replay(pred, db: MotionDatabase, step: int):
     J = db.skeleton.n_joints
     for d in db:
         prog = progress_states(d.labels, A)
-        ref = d.truth if d.truth is not None else np.asarray(fill_invalid(d.positions, d.valid))
+        ref = d.truth if d.truth is not None else fill_demonstration(d)
         for s in range(n_p - 1, d.n_frames - n_f, step):
             w = slice(s - n_p + 1, s + 1)
             if not d.valid[w].any(0).all():
