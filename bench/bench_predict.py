@@ -9,6 +9,14 @@ calibration of the predicted mixture: ``cov_q`` is the fraction of true future j
 positions inside the q highest-density region (nominal q), overall, on the hands, and
 at 95 % per lead time.
 
+Issue 5/8 adds, beside every figure, the simple baselines on the same windows and a split
+by subject: constant velocity and holding still for the 1 s hand MHD (``mhd_vs_cv`` is
+the ratio to constant velocity; target <= 0.75), 1-NN DTW for the action
+(``action_acc_1nn_dtw``; target: accuracy >= max(0.70, 1-NN DTW + 0.10)). A second
+table fits 544 one-point reach demonstrations (the shape of real Kinect reaching data)
+and times the fit (target < 60 s). A third classifies real series from the sktime wheel
+(GunPoint, BasicMotions) from their first third, IVM beside 1-NN DTW.
+
 Run: python bench/bench_predict.py [--quick] [--json FILE]
 """
 
@@ -21,14 +29,24 @@ import jax
 import numpy as np
 from _common import report
 
-from iamp_jax.human import fill_invalid, frame_features, synthetic
+from iamp_jax.human import (
+    Demonstration,
+    MotionDatabase,
+    fill_invalid,
+    frame_features,
+    load_ts,
+    synthetic,
+    to_points,
+)
 from iamp_jax.predict import (
+    IVM,
     IntentionPredictor,
     PredictorConfig,
     evaluate,
     ivm_predict_proba,
     spgp_predict,
 )
+from iamp_jax.predict._baselines import one_nn_dtw
 
 
 def stage_breakdown(pred, d, cfg):
@@ -72,37 +90,86 @@ def stage_breakdown(pred, d, cfg):
     return rows
 
 
+def _reach_segments(db):
+    """Split demonstrations at label changes: one reach-and-return per demonstration."""
+    segs = []
+    for d in db:
+        cut = np.flatnonzero(np.diff(d.labels)) + 1
+        for a, b in zip(np.r_[0, cut], np.r_[cut, d.n_frames]):
+            segs.append(
+                Demonstration(
+                    d.positions[a:b], d.labels[a:b], fps=d.fps, valid=d.valid[a:b],
+                    objects=d.objects, truth=d.truth[a:b], subject=d.subject,
+                )
+            )  # fmt: skip
+    return MotionDatabase(tuple(segs), db.skeleton, db.action_names)
+
+
+def _row(name, train, test, cfg, **extra):
+    t0 = time.perf_counter()
+    pred = IntentionPredictor().fit(train, cfg)
+    train_s = time.perf_counter() - t0
+    imports = [int(m.ivm.import_X.shape[0]) for m in pred.models_.values() if m.ivm is not None]
+    res = evaluate(pred, test, step=2, train=train)
+    for key in ("calibration", "calibration_hands"):
+        for q, c in res.pop(key).items():
+            res[f"{key.replace('calibration', 'cov')}_{round(100 * q)}"] = c
+    by_lead = res.pop("calibration_by_lead")
+    res["cov_95_by_lead"] = " ".join(f"{c:.2f}" for c in by_lead[0.95])
+    rep = pred.fit_report_
+    row = dict(data=name, demos=len(train), states=len(pred.models_), train_s=train_s,
+               ivm_s=rep["ivm_s"], ivm_select_s=rep["ivm_selection_s"], spgp_s=rep["spgp_s"],
+               ivm_imports=str(imports), **extra, **res)  # fmt: skip
+    return pred, row
+
+
+def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
+    """Action from the first third of each series: IVM (GAK) beside 1-NN DTW (sktime)."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(importlib.util.find_spec("sktime").submodule_search_locations[0])
+    root = root / "datasets" / "data" / name
+    Xtr, ytr = load_ts(root / f"{name}_TRAIN.ts")
+    Xte, yte = load_ts(root / f"{name}_TEST.ts")
+    n = Xtr.shape[1] // 3
+    Xtr, Xte = Xtr[:, :n], Xte[:, :n]
+    t0 = time.perf_counter()
+    clf = IVM(sigma_grid=sigma_grid).fit(Xtr, ytr)
+    fit_s = time.perf_counter() - t0
+    ivm = float(np.mean(clf.predict(Xte) == yte))
+    nn = float(np.mean(one_nn_dtw(Xtr, ytr, Xte) == yte))
+    return dict(data=f"{name} (first {n} frames)", train=len(Xtr), test=len(Xte),
+                ivm_acc=ivm, one_nn_dtw_acc=nn, ivm_minus_1nn=ivm - nn, ivm_fit_s=fit_s,
+                ivm_imports=len(clf.import_indices_))  # fmt: skip
+
+
 def run(quick: bool = False, out: str | None = None):
     rows = []
     arrangements = ["1x4"] if quick else ["1x4", "2x2", "2x4"]
-    cfg = PredictorConfig(progress=True, max_windows=150 if quick else 300)
+    cfg = PredictorConfig(progress=False, max_windows=150 if quick else 300)
+    test_subjects = ["s04", "s05"]
     for arr in arrangements:
         db = synthetic.table_task(seed=0, arrangement=arr, n_subjects=6, demos_per_subject=4)
-        train, test = db.split_by_subject(["s04", "s05"])
-        t0 = time.perf_counter()
-        pred = IntentionPredictor().fit(train, cfg)
-        train_s = time.perf_counter() - t0
-        imports = [int(m.ivm.import_X.shape[0]) for m in pred.models_.values() if m.ivm is not None]
-        res = evaluate(pred, test, step=2)
-        for name in ("calibration", "calibration_hands"):
-            for q, c in res.pop(name).items():
-                res[f"{name.replace('calibration', 'cov')}_{round(100 * q)}"] = c
-        by_lead = res.pop("calibration_by_lead")
-        res["cov_95_by_lead"] = " ".join(f"{c:.2f}" for c in by_lead[0.95])
-        rows.append(
-            dict(
-                arrangement=arr,
-                order=db.meta["order"],
-                states=len(pred.models_),
-                train_s=train_s,
-                ivm_imports=str(imports),
-                **res,
-            )
-        )
+        train, test = db.split_by_subject(test_subjects)
+        pred, row = _row(f"synthetic {arr} {db.meta['order']}", train, test, cfg)
+        rows.append(row)
         if arr == "1x4":
             for name, (first, med) in stage_breakdown(pred, test[0], cfg).items():
                 print(f"  stage {name:<32} first call {first:7.3f} s   run {med:7.4f} ms")
-    return report("predict", rows, out)
+    # one point per frame, one reach per demonstration (the shape of real reaching data)
+    n_subj = 6 if quick else 20
+    db = to_points(synthetic.table_task(seed=1, arrangement="2x4", n_subjects=n_subj,
+                                        demos_per_subject=4))  # fmt: skip
+    reaches = _reach_segments(db)
+    held = list(db.subjects[-(n_subj // 5):])
+    train, test = reaches.split_by_subject(held)
+    if not quick:
+        train = MotionDatabase(train.demonstrations[:544], train.skeleton, train.action_names)
+    rows.append(_row("synthetic 2x4 reaches, one point", train, test, PredictorConfig(progress=False))[1])
+    report("predict", rows, out)
+    real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
+    return report("predict_first_third", real, None if out is None else out.replace(".json", "_real.json"))
 
 
 if __name__ == "__main__":

@@ -62,10 +62,16 @@ def _plan_stage(pred, test, quick: bool) -> dict:
         raise RuntimeError("IK failed for the demo's start and goal.")
     T, delta = 16, 0.95
     times = np.linspace(0.0, 2.0, T)
-    cfg = planner.PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
+    if quick:
+        cfg = planner.PlannerConfig(n_waypoints=T, n_starts=4, n_iters=30)
+    else:
+        cfg = planner.PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
     table = np.eye(4)
     table[:3, 3] = [0.45, 0.0, -0.01]
     fn = jax.jit(planner.plan, static_argnames="config")
+    # the straight-line check: one compiled program, not op by op
+    initial = jax.jit(planner.initial_trajectories, static_argnames="config")
+    check = jax.jit(planner.verify, static_argnames="config")
     d = test[0]
     n_p, n_f = pred.config_.features.n_p, pred.config_.features.n_f
     prog = progress_states(d.labels, test.n_actions)
@@ -73,7 +79,7 @@ def _plan_stage(pred, test, quick: bool) -> dict:
     # the whole window is refused by the predictor: a control loop would hold instead)
     moments = [
         s for s in range(2 * n_p, d.n_frames - n_f, 25) if d.valid[s - n_p + 1 : s + 1].any(0).all()
-    ][: 3 if quick else 8]
+    ][: 2 if quick else 8]
     runs, ok, worst, line_worst, compile_s, brake_safe = [], 0, 0.0, 0.0, 0.0, 0
     for k, s in enumerate(moments):
         w = slice(s - n_p + 1, s + 1)
@@ -97,8 +103,8 @@ def _plan_stage(pred, test, quick: bool) -> dict:
             worst = max(worst, float(res.max_bound))
         else:  # no start is feasible: brake to rest, itself checked
             brake_safe += bool(planner.hold_if_infeasible(res, prob, 0.5, cfg).safe)
-        line = planner.initial_trajectories(prob, cfg)[0]
-        line_worst = max(line_worst, float(planner.verify(line, prob, cfg).max_bound))
+        line = initial(prob, cfg)[0]
+        line_worst = max(line_worst, float(check(line, prob, cfg).max_bound))
     return dict(
         steps=len(moments),
         ok=int(ok),
@@ -177,12 +183,12 @@ def run_demo(quick: bool = False, seed: int = 0) -> dict:
     stages.update()
 
     db = synthetic.table_task(
-        seed=seed, n_subjects=3 if quick else 6, demos_per_subject=2 if quick else 4
+        seed=seed, n_subjects=3 if quick else 6, demos_per_subject=1 if quick else 4
     )
     test_subject = db.subjects[-1]
     train, test = db.split_by_subject([test_subject])
     cfg = PredictorConfig(
-        spgp_steps=30 if quick else 100,
+        spgp_steps=20 if quick else 100,
         max_windows=80 if quick else 300,
         ivm_sigma=5.0 if quick else None,
         ivm_lam=1e-3 if quick else None,

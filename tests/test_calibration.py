@@ -203,10 +203,11 @@ def test_save_load_keeps_the_calibration_and_refuses_old_files(fitted, tmp_path)
     np.testing.assert_allclose(np.asarray(a.var), np.asarray(b.var), rtol=1e-6)
     np.testing.assert_allclose(back.calibration_scale_, pred.calibration_scale_)
     from iamp_jax._archive import read_archive, write_archive
+    from iamp_jax.predict._predictor import PREDICTOR_FORMAT_VERSION as V
 
-    header, arrays = read_archive(path, "iamp_jax.IntentionPredictor", 2)
-    write_archive(tmp_path / "old.npz", "iamp_jax.IntentionPredictor", 1, header, arrays)
-    with pytest.raises(ValueError, match="format version 1; this iamp-jax reads version 2"):
+    header, arrays = read_archive(path, "iamp_jax.IntentionPredictor", V)
+    write_archive(tmp_path / "old.npz", "iamp_jax.IntentionPredictor", V - 1, header, arrays)
+    with pytest.raises(ValueError, match=f"format version {V - 1}; this iamp-jax reads version {V}"):
         IntentionPredictor.load(tmp_path / "old.npz")
 
 

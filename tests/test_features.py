@@ -162,3 +162,14 @@ def test_balanced_window_sampling():
     assert len(sel) == 288 and counts[1] == 60 and counts[2] == 40 and counts[0] == 188
     assert len(np.unique(sel)) == len(sel)
     assert len(_balanced(idx[:20], labels[:20], 300, rng)) == 20
+
+
+def test_ivm_prior_shift_restores_the_population_posterior():
+    X, y = _ragged(n=30)
+    clf = IVM(sigma=2.0, lam=1e-3, max_import=10).fit(X, y)
+    shifted = IVM(sigma=2.0, lam=1e-3, max_import=10).fit(X, y, class_prior=[0.9, 0.1])
+    P, Q = clf.predict_proba(X), shifted.predict_proba(X)
+    ratio = (Q[:, 0] / Q[:, 1]) / (P[:, 0] / P[:, 1])
+    np.testing.assert_allclose(ratio, 9.0, rtol=1e-3)  # prior odds 9 vs the training 1
+    with pytest.raises(ValueError, match="class_prior"):
+        IVM(sigma=2.0, lam=1e-3).fit(X, y, class_prior=[1.0, 0.0])

@@ -4,6 +4,11 @@ Temporal coherence (eq. 1), the import vector machine (eq. 3), the SPGP (eq. 2) 
 eq. 4 mixture, ``IntentionPredictor``.
 """
 
+from ._baselines import constant_velocity as constant_velocity
+from ._baselines import damped_velocity as damped_velocity
+from ._baselines import hold_still as hold_still
+from ._baselines import line_fit as line_fit
+from ._baselines import one_nn_dtw as one_nn_dtw
 from ._coherence import NextAction as NextAction
 from ._coherence import TemporalCoherence as TemporalCoherence
 from ._evaluate import evaluate as evaluate
@@ -30,4 +35,9 @@ __all__ = [
     "PredictorConfig",
     "HumanPrediction",
     "evaluate",
+    "one_nn_dtw",
+    "constant_velocity",
+    "hold_still",
+    "damped_velocity",
+    "line_fit",
 ]

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from .. import metrics
-from ..human import MotionDatabase, feature_groups, window_features, windows
+from ..human import MotionDatabase, feature_groups, fill_demonstration, window_features, windows
 from ..task import next_actions, progress_key, progress_states
 from ._baselines import constant_velocity, hold_still, one_nn_dtw
 from ._calibration import LEVELS, coverage, hdr_level
@@ -58,7 +58,9 @@ def evaluate(
 
     Args:
       pred: a fitted IntentionPredictor.
-      db: test demonstrations with ``truth`` (e.g. held-out subjects of the synthetic task).
+      db: test demonstrations, with ``truth`` (e.g. held-out subjects of the synthetic
+        task) or without (real data): then the filled observations are the reference,
+        their sensing noise included, and the result says ``reference="observed"``.
       step: evaluate every step-th frame.
       levels: nominal HDR levels q to report.
       n_samples: Monte Carlo draws per HDR level.
@@ -76,8 +78,7 @@ def evaluate(
       ``calibration_by_lead`` ``{q: [coverage at lead 1 .. n_f frames]}`` and
       ``calibration_hands`` ``{q: coverage}`` on the hand joints.
     """
-    if any(d.truth is None for d in db):
-        raise ValueError("evaluate needs demonstrations with noise-free truth (synthetic data).")
+    observed = any(d.truth is None for d in db)
     cfg = pred.config_.features
     n_p, n_f, A = cfg.n_p, cfg.n_f, db.n_actions
     hands = db.skeleton.hands
@@ -89,6 +90,7 @@ def evaluate(
     for d in db:
         prog, nx = progress_states(d.labels, A), next_actions(d.labels)
         raw = np.where(d.valid[..., None], d.positions, 0.0).astype(np.float32)
+        ref = fill_demonstration(d) if observed else d.truth
         for s in range(n_p - 1, d.n_frames - n_f, step):
             w = slice(s - n_p + 1, s + 1)
             if not d.valid[w].any(0).all():
@@ -104,8 +106,8 @@ def evaluate(
             served.append(pred._serve(prog[s])[0])
             if nx[s] >= 0:
                 nextp.append(float(out.next_action_proba[nx[s]]))
-            fut = d.truth[s + 1 : s + 1 + n_f]
-            h = _moving_hand(fut, d.truth[s], hands)
+            fut = ref[s + 1 : s + 1 + n_f]
+            h = _moving_hand(fut, ref[s], hands)
             F, pose = feat(raw[w], d.valid[w], pred.objects_)
             if train is not None:
                 F_test.append(np.asarray(F))
@@ -135,6 +137,7 @@ def evaluate(
     by_lead = {float(q): [float(np.mean(u[:, k] <= q)) for k in range(n_f)] for q in levels}
     nextp = np.array(nextp)
     out = dict(
+        reference="observed" if observed else "truth",
         windows=len(mhd["model"]),
         mhd_cm=100 * float(np.mean(mhd["model"])),
         mhd_cm_median=100 * float(np.median(mhd["model"])),

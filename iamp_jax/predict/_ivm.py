@@ -33,6 +33,7 @@ negative eigenvalues clipped, with a warning.
 
 from __future__ import annotations
 
+import time
 import warnings
 from dataclasses import dataclass, field
 from functools import partial
@@ -40,6 +41,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from .. import kernels
@@ -65,6 +67,8 @@ class IVMParams:
     """(d,) feature scale used for standardisation."""
     import_lengths: jax.Array | None = None
     """(M,) int lengths of the import windows (None: all T)."""
+    logit_shift: jax.Array | None = None
+    """(C,) log class-prior ratio added to the logits (``class_prior`` of fit; None: 0)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
     """"gak" or "dtw" (static)."""
 
@@ -93,6 +97,8 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
     K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
+    if params.logit_shift is not None:
+        f = f + params.logit_shift
     return jax.nn.softmax(f, axis=1)
 
 
@@ -214,7 +220,8 @@ class IVM:
 
     Attributes (after fit): ``classes_``, ``import_indices_`` (into the training set),
     ``params_`` (IVMParams), ``objective_`` (H per round), ``sigma_``, ``lam_``,
-    ``selection_`` (held-out NLL per (sigma, lam) tried, None when both were given).
+    ``selection_`` (held-out NLL per (sigma, lam) tried, None when both were given),
+    ``selection_seconds_`` and ``fit_seconds_`` (wall time of the search and of the fit).
 
     Example:
       >>> import numpy as np
@@ -235,7 +242,7 @@ class IVM:
         tol=1e-3,
         refit_steps=3,
         standardize="global",
-        cv_folds=5,
+        cv_folds=3,
         sigma_grid=(0.5, 1.0, 2.0),
         lam_grid=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
         progress=False,
@@ -257,7 +264,7 @@ class IVM:
 
     # ---- fitting ------------------------------------------------------------------
 
-    def fit(self, X, y, lengths=None, groups=None, validation=None):
+    def fit(self, X, y, lengths=None, groups=None, validation=None, class_prior=None):
         """Fit on windows and labels.
 
         Args:
@@ -269,6 +276,11 @@ class IVM:
           validation: optional ``(X_val, y_val)`` or ``(X_val, y_val, lengths_val)``:
             choose the hyperparameters on it instead of by cross-validation (it is not
             trained on).
+          class_prior: optional (C,) class frequencies of the population the model will
+            see, in the order of ``np.unique(y)``. When the training windows were
+            resampled (e.g. class-balanced), the logits are shifted by
+            ``log(class_prior / training frequency)`` so that ``predict_proba`` is the
+            posterior under that population (prior-shift correction).
         """
         X, lengths = as_padded(X, lengths)
         y = np.asarray(y)
@@ -294,12 +306,15 @@ class IVM:
             if yv.shape != (len(Xv),) or not np.isin(yv, self.classes_).all():
                 raise ValueError("validation labels must be (n_val,) and among the training classes.")
             val = ((Xv - mean) / scale, lv, np.searchsorted(self.classes_, yv))
+        t0 = time.perf_counter()
         with jax.enable_x64(True):
             sigma, lam = self._select(Z, lengths, yi, groups, val)
+            self.selection_seconds_ = time.perf_counter() - t0
             K = self._train_gram(Z, lengths, Z, lengths, sigma)
             r = np.ones(n)
             idx, alpha, hist = self._grow(K, yi, r, lam, np.ones(n, bool))
         self.sigma_, self.lam_ = sigma, lam
+        self.fit_seconds_ = time.perf_counter() - t0
         self.import_indices_ = idx
         self.objective_ = np.asarray(hist)
         self.params_ = IVMParams(
@@ -309,9 +324,20 @@ class IVM:
             mean=jnp.asarray(mean, jnp.float32),
             scale=jnp.asarray(scale, jnp.float32),
             import_lengths=None if lengths is None else jnp.asarray(lengths[idx], jnp.int32),
+            logit_shift=self._shift(class_prior, yi),
             kernel=self.kernel,
         )
         return self
+
+    def _shift(self, class_prior, yi):
+        if class_prior is None:
+            return None
+        prior = np.asarray(class_prior, np.float64)
+        C = len(self.classes_)
+        if prior.shape != (C,) or np.any(prior <= 0) or not np.all(np.isfinite(prior)):
+            raise ValueError(f"class_prior must be ({C},) positive frequencies, got {prior}.")
+        freq = np.bincount(yi, minlength=C) / len(yi)
+        return jnp.asarray(np.log(prior / prior.sum()) - np.log(freq), jnp.float32)
 
     def _train_gram(self, Z, lz, Y, ly, sigma):
         both = (lz is not None) or (ly is not None)
@@ -349,7 +375,8 @@ class IVM:
         bar = tqdm(total=M, desc="IVM import set", disable=not self.progress, leave=False)
         for k in range(M):
             state = (Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
-            A_inv = np.linalg.inv(np.asarray(_system_matrices(*state)))
+            with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+                A_inv = np.linalg.inv(np.asarray(_system_matrices(*state)))
             H = np.asarray(_score_candidates(*state, jnp.asarray(~chosen), A_inv))
             best = int(np.argmin(H))
             idx[k], mask[k], chosen[best] = best, 1.0, True
