@@ -32,6 +32,7 @@ from _common import report
 from iamp_jax.human import (
     Demonstration,
     MotionDatabase,
+    fill_demonstration,
     fill_invalid,
     frame_features,
     load_ts,
@@ -47,6 +48,7 @@ from iamp_jax.predict import (
     spgp_predict,
 )
 from iamp_jax.predict._baselines import one_nn_dtw
+from iamp_jax.predict._series import as_padded
 
 
 def stage_breakdown(pred, d, cfg):
@@ -144,6 +146,42 @@ def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
                 ivm_imports=len(clf.import_indices_))  # fmt: skip
 
 
+def synthetic_first_third(n_subjects: int = 20):
+    """Action from the first third of a reach from its onset, one point, split by subject.
+
+    The shape of real Kinect reaching data: one hand point per frame, one reach per
+    series, ragged lengths; 8 targets of the 2x4 arrangement; the last fifth of the
+    subjects held out. The onset is the first frame whose true speed exceeds 5 cm/s.
+    """
+    db = to_points(synthetic.table_task(seed=1, arrangement="2x4", n_subjects=n_subjects,
+                                        demos_per_subject=2))  # fmt: skip
+    held = set(db.subjects[-max(1, n_subjects // 5) :])
+    X, y, subj = [], [], []
+    for d in _reach_segments(db):
+        speed = np.linalg.norm(np.diff(d.truth[:, 0], axis=0), axis=1) * d.fps
+        moving = np.flatnonzero(speed > 0.05)
+        if len(moving) < 6:
+            continue
+        a, b = moving[0], moving[-1]
+        X.append(fill_demonstration(d)[a : a + max(3, (b - a) // 3), 0])
+        y.append(d.labels[0])
+        subj.append(d.subject)
+    y, subj = np.array(y), np.array(subj)
+    tr = np.flatnonzero([s not in held for s in subj])
+    te = np.flatnonzero([s in held for s in subj])
+    Xtr, Xte = [X[i] for i in tr], [X[i] for i in te]
+    t0 = time.perf_counter()
+    clf = IVM().fit(Xtr, y[tr], groups=subj[tr])
+    fit_s = time.perf_counter() - t0
+    ivm = float(np.mean(clf.predict(Xte) == y[te]))
+    P, L = as_padded(Xtr)
+    Q, M = as_padded(Xte)
+    nn = float(np.mean(one_nn_dtw(P, y[tr], Q, L, M) == y[te]))
+    return dict(data="synthetic 2x4 reaches, one point, first third from onset", train=len(tr),
+                test=len(te), ivm_acc=ivm, one_nn_dtw_acc=nn, ivm_minus_1nn=ivm - nn,
+                ivm_fit_s=fit_s, ivm_imports=len(clf.import_indices_))  # fmt: skip
+
+
 def run(quick: bool = False, out: str | None = None):
     rows = []
     arrangements = ["1x4"] if quick else ["1x4", "2x2", "2x4"]
@@ -162,14 +200,19 @@ def run(quick: bool = False, out: str | None = None):
     db = to_points(synthetic.table_task(seed=1, arrangement="2x4", n_subjects=n_subj,
                                         demos_per_subject=4))  # fmt: skip
     reaches = _reach_segments(db)
-    held = list(db.subjects[-(n_subj // 5):])
+    held = list(db.subjects[-(n_subj // 5) :])
     train, test = reaches.split_by_subject(held)
     if not quick:
         train = MotionDatabase(train.demonstrations[:544], train.skeleton, train.action_names)
-    rows.append(_row("synthetic 2x4 reaches, one point", train, test, PredictorConfig(progress=False))[1])
+    rows.append(
+        _row("synthetic 2x4 reaches, one point", train, test, PredictorConfig(progress=False))[1]
+    )
     report("predict", rows, out)
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
-    return report("predict_first_third", real, None if out is None else out.replace(".json", "_real.json"))
+    real.append(synthetic_first_third(10 if quick else 20))
+    return report(
+        "predict_first_third", real, None if out is None else out.replace(".json", "_real.json")
+    )
 
 
 if __name__ == "__main__":

@@ -96,8 +96,9 @@ def test_unseen_action_gets_the_catch_all(fitted):
 
     prior = damped_velocity(fill_invalid(np.nan_to_num(pos), valid), CFG.features.n_f, pred.fps_,
                             pred.calibration_.gain, pred.velocity_frames_)  # fmt: skip
-    np.testing.assert_allclose(np.asarray(out.mean)[~seen], np.broadcast_to(
-        np.asarray(prior), broad.shape), atol=1e-5)  # the catch-all follows the prior; fmt: skip
+    np.testing.assert_allclose(
+        np.asarray(out.mean)[~seen], np.broadcast_to(np.asarray(prior), broad.shape), atol=1e-5
+    )  # the catch-all follows the prior; fmt: skip
 
 
 def test_variance_at_least_latent_plus_noise(fitted):
@@ -207,7 +208,9 @@ def test_save_load_keeps_the_calibration_and_refuses_old_files(fitted, tmp_path)
 
     header, arrays = read_archive(path, "iamp_jax.IntentionPredictor", V)
     write_archive(tmp_path / "old.npz", "iamp_jax.IntentionPredictor", V - 1, header, arrays)
-    with pytest.raises(ValueError, match=f"format version {V - 1}; this iamp-jax reads version {V}"):
+    with pytest.raises(
+        ValueError, match=f"format version {V - 1}; this iamp-jax reads version {V}"
+    ):
         IntentionPredictor.load(tmp_path / "old.npz")
 
 

@@ -123,6 +123,8 @@ def test_ivm_selects_by_group_and_on_a_validation_set():
         X, y, validation=(Xv, yv)
     )
     assert (clf.predict(Xv) == yv).mean() >= 0.8
+    with pytest.raises(ValueError, match="select_by"):
+        IVM(select_by="auc")
     with pytest.raises(ValueError, match="validation labels"):
         IVM(max_import=8).fit(X, y, validation=(Xv, yv + 5))
 

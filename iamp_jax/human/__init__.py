@@ -9,8 +9,8 @@ from ._data import Demonstration as Demonstration
 from ._data import MotionDatabase as MotionDatabase
 from ._features import FeatureConfig as FeatureConfig
 from ._features import Windows as Windows
-from ._features import features as features
 from ._features import feature_groups as feature_groups
+from ._features import features as features
 from ._features import fill_demonstration as fill_demonstration
 from ._features import fill_invalid as fill_invalid
 from ._features import frame_features as frame_features

@@ -68,16 +68,11 @@ class FeatureConfig:
         elif self.positions is False:
             object.__setattr__(self, "positions", "none")
         if self.positions not in POSITION_MODES:
-            raise ValueError(
-                f"positions must be one of {POSITION_MODES}, got {self.positions!r}."
-            )
+            raise ValueError(f"positions must be one of {POSITION_MODES}, got {self.positions!r}.")
         if self.n_p < 1 or self.n_f < 1:
             raise ValueError(f"n_p and n_f must be >= 1, got {self.n_p} and {self.n_f}.")
         if not (
-            self.positions != "none"
-            or self.velocities
-            or self.accelerations
-            or self.object_offsets
+            self.positions != "none" or self.velocities or self.accelerations or self.object_offsets
         ):
             raise ValueError("FeatureConfig selects no features.")
 
@@ -378,15 +373,21 @@ def _featurise_all(raw, valid, obj, fps, hands, config):
     """Featurise (N, n_p, J, 3) windows in fixed-size chunks (one compile)."""
     N = len(raw)
     n = -(-N // _CHUNK) * _CHUNK
-    pad = lambda a: None if a is None else np.concatenate(  # noqa: E731
-        [a, np.repeat(a[:1], n - N, axis=0)]
-    )
+
+    def pad(a):
+        return None if a is None else np.concatenate([a, np.repeat(a[:1], n - N, axis=0)])
+
     raw, valid, obj = pad(raw), pad(valid), pad(obj)
     Fs, poses = [], []
     for k in range(0, n, _CHUNK):
         o = None if obj is None else obj[k : k + _CHUNK]
         F, pose = _featurise(
-            raw[k : k + _CHUNK], valid[k : k + _CHUNK], o, fps=fps, hands=tuple(hands), config=config
+            raw[k : k + _CHUNK],
+            valid[k : k + _CHUNK],
+            o,
+            fps=fps,
+            hands=tuple(hands),
+            config=config,
         )
         Fs.append(np.asarray(F))
         poses.append(np.asarray(pose))

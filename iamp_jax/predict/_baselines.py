@@ -130,7 +130,9 @@ def one_nn_dtw(train_X, train_y, test_X, train_lengths=None, test_lengths=None, 
         train_lengths = (
             np.full(len(train_X), train_X.shape[1]) if train_lengths is None else train_lengths
         )
-        test_lengths = np.full(len(test_X), test_X.shape[1]) if test_lengths is None else test_lengths
+        test_lengths = (
+            np.full(len(test_X), test_X.shape[1]) if test_lengths is None else test_lengths
+        )
     out = []
     for k in range(0, len(test_X), chunk):
         sl = slice(k, k + chunk)

@@ -22,9 +22,9 @@ validation set, else by k-fold cross-validation, by group when ``groups`` (e.g. 
 ids) are given, so the choice is made across people. Per bandwidth, one Gram serves all
 folds; per fold, the import set is grown once at the middle regulariser and the path of
 regularisers is refitted on it with warm-started Newton steps; the held-out negative
-log-likelihood picks the pair. Inputs may be ragged (``lengths``, or a list of series;
-``_series``), and are scaled by ``standardize`` ("global" by default: one scale for all
-channels).
+log-likelihood (or, with ``select_by="errors"``, the error count) picks the pair. Inputs
+may be ragged (``lengths``, or a list of series; ``_series``), and are scaled by
+``standardize`` ("global" by default: one scale for all channels).
 
 The default kernel is the normalised global alignment kernel (PSD). The plain DTW kernel
 ``exp(-(DTW / s)^2)`` is available but is not PSD in general: its training Gram gets the
@@ -93,7 +93,11 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
     lx, li = lengths, params.import_lengths
     if (lx is None) != (li is None):  # the kernels take both or neither
         lx = jnp.full(Z.shape[0], Z.shape[1], jnp.int32) if lx is None else lx
-        li = jnp.full(params.import_X.shape[0], params.import_X.shape[1], jnp.int32) if li is None else li
+        li = (
+            jnp.full(params.import_X.shape[0], params.import_X.shape[1], jnp.int32)
+            if li is None
+            else li
+        )
     K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
@@ -181,7 +185,9 @@ def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
     )  # (N,)
     Mc = a_new.shape[1]
     a_t = jnp.transpose(a_new, (1, 2, 0)).reshape(Mc, -1)  # (M, l * (C-1))
-    F = (KNS @ a_t).reshape(K.shape[0], K.shape[1], -1) + K[:, :, None] * beta.T[None]  # (n, l, C-1)
+    F = (KNS @ a_t).reshape(K.shape[0], K.shape[1], -1) + K[:, :, None] * beta.T[
+        None
+    ]  # (n, l, C-1)
     m = jnp.maximum(jnp.max(F, axis=-1), 0.0)
     lse = m + jnp.log(jnp.exp(-m) + jnp.sum(jnp.exp(F - m[..., None]), axis=-1))  # (n, l)
     fy = jnp.sum(F * Y[:, None, 1:], axis=-1)  # f of the true class (0 for the reference)
@@ -190,13 +196,14 @@ def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
     return jnp.where(cand_ok, H, jnp.inf)
 
 
-def _heldout_nll(K, rows, idx, alpha, yi):
-    """Summed negative log-likelihood of rows under the fit (host-side, numpy)."""
+def _heldout_score(K, rows, idx, alpha, yi):
+    """(errors, summed negative log-likelihood) of rows under the fit (host-side)."""
     F = K[np.ix_(rows, idx)] @ alpha
     logits = np.concatenate([np.zeros((len(rows), 1)), F], 1)
     logits -= logits.max(1, keepdims=True)
     logp = logits - np.log(np.exp(logits).sum(1, keepdims=True))
-    return -float(logp[np.arange(len(rows)), yi[rows]].sum())
+    errors = int(np.sum(np.argmax(logp, 1) != yi[rows]))
+    return errors, -float(logp[np.arange(len(rows)), yi[rows]].sum())
 
 
 class IVM:
@@ -215,19 +222,23 @@ class IVM:
       cv_folds: folds for the hyperparameter search (by group when groups are given).
       sigma_grid: bandwidth multipliers tried.
       lam_grid: regularisers tried (a warm-started path).
+      select_by: "nll" (default: the held-out negative log-likelihood, a proper and
+        smooth score) or "errors" (fewest held-out errors, ties broken by the NLL).
       progress: show a progress bar while fitting.
       seed: seed of the folds and of the bandwidth heuristic.
 
     Attributes (after fit): ``classes_``, ``import_indices_`` (into the training set),
     ``params_`` (IVMParams), ``objective_`` (H per round), ``sigma_``, ``lam_``,
-    ``selection_`` (held-out NLL per (sigma, lam) tried, None when both were given),
+    ``selection_`` (held-out errors and NLL per (sigma, lam) tried; None when both were
+    given),
     ``selection_seconds_`` and ``fit_seconds_`` (wall time of the search and of the fit).
 
     Example:
       >>> import numpy as np
       >>> from iamp_jax.predict import IVM
       >>> rng = np.random.default_rng(0)
-      >>> X = [rng.normal(size=(int(n), 2)) + c for n, c in zip(rng.integers(8, 14, 20), [0, 3] * 10)]
+      >>> lengths, offsets = rng.integers(8, 14, 20), [0, 3] * 10
+      >>> X = [rng.normal(size=(int(n), 2)) + c for n, c in zip(lengths, offsets)]
       >>> clf = IVM(sigma=2.0, lam=1e-3).fit(X, [0, 1] * 10)
       >>> clf.predict(X[:4]).tolist()
       [0, 1, 0, 1]
@@ -245,6 +256,7 @@ class IVM:
         cv_folds=3,
         sigma_grid=(0.5, 1.0, 2.0),
         lam_grid=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
+        select_by="nll",
         progress=False,
         seed=0,
     ):
@@ -254,6 +266,9 @@ class IVM:
             standardize = "channel"
         elif standardize is False or standardize is None:
             standardize = "none"
+        if select_by not in ("errors", "nll"):
+            raise ValueError(f"select_by must be 'errors' or 'nll', got {select_by!r}.")
+        self.select_by = select_by
         if cv_folds < 2:
             raise ValueError(f"cv_folds must be >= 2, got {cv_folds}.")
         self.kernel, self.sigma, self.lam = kernel, sigma, lam
@@ -304,7 +319,9 @@ class IVM:
                 raise ValueError("validation windows have a different number of channels.")
             yv = np.asarray(yv)
             if yv.shape != (len(Xv),) or not np.isin(yv, self.classes_).all():
-                raise ValueError("validation labels must be (n_val,) and among the training classes.")
+                raise ValueError(
+                    "validation labels must be (n_val,) and among the training classes."
+                )
             val = ((Xv - mean) / scale, lv, np.searchsorted(self.classes_, yv))
         t0 = time.perf_counter()
         with jax.enable_x64(True):
@@ -422,10 +439,11 @@ class IVM:
             Zv, lv, yv = val
             if (lengths is None) != (lv is None) or Zv.shape[1] != Z.shape[1]:
                 T = max(Z.shape[1], Zv.shape[1])
-                pad = lambda A, L: (  # noqa: E731
-                    np.concatenate([A, np.repeat(A[:, -1:], T - A.shape[1], 1)], 1),
-                    np.full(len(A), A.shape[1], np.int32) if L is None else L,
-                )
+
+                def pad(A, L):
+                    L = np.full(len(A), A.shape[1], np.int32) if L is None else L
+                    return np.concatenate([A, np.repeat(A[:, -1:], T - A.shape[1], 1)], 1), L
+
                 (Z, lengths), (Zv, lv) = pad(Z, lengths), pad(Zv, lv)
             Zall = np.concatenate([Z, Zv])
             lall = None if lengths is None else np.concatenate([lengths, lv])
@@ -450,15 +468,18 @@ class IVM:
                 mask = np.ones(len(idx))
                 for lam in lams:  # a warm-started regularisation path on this import set
                     alpha, _ = self._refit(Kj, idx, mask, alpha, Yj, jnp.asarray(r), lam, 4)
-                    nll = _heldout_nll(K, f, idx, alpha, yall)
-                    scores[(float(s), float(lam))] = scores.get((float(s), float(lam)), 0.0) + nll
+                    got = np.array(_heldout_score(K, f, idx, alpha, yall))
+                    key = (float(s), float(lam))
+                    scores[key] = scores.get(key, 0.0) + got
         if not scores:
             raise ValueError(
                 "every validation fold lacks a class in its training part; pass sigma and "
                 "lam, fewer cv_folds, or more data per class."
             )
-        self.selection_ = scores
-        return min(scores, key=scores.get)
+        self.selection_ = {k: dict(errors=int(v[0]), nll=float(v[1])) for k, v in scores.items()}
+        if self.select_by == "nll":
+            return min(scores, key=lambda k: scores[k][1])
+        return min(scores, key=lambda k: tuple(scores[k]))  # errors, then NLL
 
     # ---- prediction -----------------------------------------------------------------
 

@@ -577,7 +577,11 @@ class IntentionPredictor:
 def _template(st) -> _StateModel:
     z = jnp.zeros(())
     shift = z if st.get("ivm_shift") else None
-    ivm = IVMParams(z, z, z, z, z, logit_shift=shift, kernel=st["ivm_kernel"]) if st["has_ivm"] else None
+    ivm = (
+        IVMParams(z, z, z, z, z, logit_shift=shift, kernel=st["ivm_kernel"])
+        if st["has_ivm"]
+        else None
+    )
     spgp = SPGPParams(z, z, z, z, z, z, z, z, z, noise_var=z, kernel=st["spgp_kernel"])
     return _StateModel(ivm, z, spgp, z, z)
 
