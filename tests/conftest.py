@@ -1,17 +1,43 @@
-"""Shared fixtures: float64 switch, seeded generators, the shared data folder."""
+"""Shared fixtures: float64 switch, seeded generators, the shared data folder; one
+compilation cache per test session."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
-import jax
-import numpy as np
-import pytest
+# One persistent compilation cache per session, shared by the xdist workers and by the
+# subprocesses and notebook kernels they start (they inherit the environment): a program
+# that tests in several processes compile (the README's planner, the notebooks', the
+# doctests, the op-by-op programs of eager code) is compiled once. Results are the same,
+# the in-process jit caches that the no-recompile tests count are untouched, and the
+# folder is new each session and removed afterwards, so a run's timings never depend on
+# an earlier run. Set JAX_COMPILATION_CACHE_DIR yourself to use (and keep) your own cache.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="iamp-jax-tests-")
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    os.environ["IAMP_TEST_CACHE_OWNER"] = str(os.getpid())
 
+import jax  # noqa: E402  (after the cache settings are in the environment)
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ:
+    jax.config.update(
+        "jax_persistent_cache_min_compile_time_secs",
+        float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
+    )
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_unconfigure(config):
+    if os.environ.get("IAMP_TEST_CACHE_OWNER") == str(os.getpid()):
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
 def shared_data_dir() -> Path | None:

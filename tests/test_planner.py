@@ -20,10 +20,17 @@ from iamp_jax.planner import (
     crossing_problem,
     derivatives,
     hold_if_infeasible,
-    initial_trajectories,
     static_human,
-    verify,
 )
+from iamp_jax.planner import initial_trajectories as _initial_trajectories
+from iamp_jax.planner import verify as _verify
+
+# Jitted once per config and problem shape (the eager versions compile op by op). Every
+# test below that can uses CFG on the crossing problem's shapes (one box, one hypothesis
+# of five spheres, no obstacle spheres): one compiled plan, shared with the README example
+# and the confidence-sweep notebook through the session's compilation cache (conftest).
+verify = jax.jit(_verify, static_argnames="config")
+initial_trajectories = jax.jit(_initial_trajectories, static_argnames="config")
 
 T = 16
 CFG = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
@@ -108,28 +115,30 @@ def test_clearance_grows_with_delta():
 
 def test_theorem2_success_grows_with_starts():
     """P(some of n random starts succeeds) = 1 - (1 - p)^n (Theorem 2): the random-milestone
-    starts are optimised independently (vmap), so starts 1..n of 16 are an n-start run."""
-    cfg = PlannerConfig(n_waypoints=T, n_starts=16, n_iters=30)
+    starts are optimised independently (vmap), so starts 1..n of CFG's 8 are an n-start run
+    (7 random starts x 20 seeds, on the program the other tests compiled)."""
+    seeds = 20
     F = np.array(
         [
-            np.asarray(iamp.plan(crossing_problem(n_waypoints=T, seed=s), config=cfg).feasible)
-            for s in range(10)
+            np.asarray(iamp.plan(crossing_problem(n_waypoints=T, seed=s), config=CFG).feasible)
+            for s in range(seeds)
         ]
     )[:, 1:]
     p = F.mean()
     assert 0.1 < p < 0.95
-    rates = [F[:, :n].any(1).mean() for n in (1, 2, 4, 8, 15)]
+    ns = (1, 2, 4, 7)
+    rates = [F[:, :n].any(1).mean() for n in ns]
     assert rates[-1] >= 0.9
-    for n, rate in zip((1, 2, 4, 8, 15), rates):
+    for n, rate in zip(ns, rates):
         pred = 1 - (1 - p) ** n
-        assert abs(rate - pred) <= 3 * np.sqrt(pred * (1 - pred) / 10) + 0.15, (n, rate, pred)
+        assert abs(rate - pred) <= 3 * np.sqrt(pred * (1 - pred) / seeds) + 0.15, (n, rate, pred)
 
 
 def test_no_recompile_across_data(problem):
     iamp.plan(problem, config=CFG)
     size = iamp.plan._cache_size()
     rng = np.random.default_rng(1)
-    for i in range(20):
+    for i in range(6):  # every traced field changes on every call
         p = problem.replace(
             q_start=problem.q_start + rng.uniform(-0.1, 0.1, 7),
             q_goal=problem.q_goal + rng.uniform(-0.1, 0.1, 7),
@@ -177,7 +186,6 @@ def test_bad_input_errors(problem):
         dict(weights=3.0),
         dict(radii=np.nan),
         dict(box_half=-1.0),
-        dict(obstacle_spheres=np.array([[0.5, 0.0, 0.5, -0.1]])),
         dict(cost=np.nan),
     ],
     ids=[
@@ -188,11 +196,12 @@ def test_bad_input_errors(problem):
         "weights",
         "nan-radii",
         "negative-box",
-        "negative-sphere",
         "nan-cost-weight",
     ],  # fmt: skip
 )
 def test_bad_traced_input_gives_status_not_nans(problem, change):
+    """(A negative obstacle sphere radius is checked in the obstacle test below, whose
+    problem has an obstacle sphere.)"""
     if "covs" in change:
         h = dataclasses.replace(problem.human, covs=problem.human.covs * change["covs"])
         p = problem.replace(human=h)
@@ -207,23 +216,23 @@ def test_bad_traced_input_gives_status_not_nans(problem, change):
         p = problem.replace(box_half=problem.box_half * change["box_half"])
     elif "cost" in change:
         p = problem.replace(weights=dataclasses.replace(problem.weights, static=np.nan))
-    elif "obstacle_spheres" in change:
-        p = dataclasses.replace(
-            problem, obstacle_spheres=jnp.asarray(change["obstacle_spheres"], jnp.float32)
-        )
     else:
         p = problem.replace(**change)
-    res = iamp.plan(p, config=CFG)
+    _assert_invalid_without_nans(iamp.plan(p, config=CFG))
+
+
+def _assert_invalid_without_nans(res):
     assert int(res.status) == INVALID_INPUT and res.status_name == "invalid input"
     for leaf in jax.tree_util.tree_leaves(res):
         assert not np.any(np.isnan(np.asarray(leaf)))
 
 
 def test_infeasible_is_reported_and_brakes(problem):
-    # the forearm sits on the goal: no trajectory can end there safely
+    # the forearm sits on the goal: no trajectory can end there safely (five spheres, as
+    # in the crossing problem, so that the compiled plan is reused)
     goal_spheres = _moving_spheres(problem.robot, problem.q_goal[None])[0]
-    h = static_human(goal_spheres[-3:, :3], 0.02, 0.06, T)
-    p = dataclasses.replace(problem, human=h)
+    h = static_human(goal_spheres[-5:, :3], 0.02, 0.06, T)
+    p = problem.replace(human=h)
     res = iamp.plan(p, config=CFG)
     assert int(res.status) == INFEASIBLE and float(res.max_bound) > 0.05
     fb = hold_if_infeasible(res, p, 0.5, CFG)
@@ -248,8 +257,7 @@ def test_starts_shard_over_devices():
         "assert len(jax.devices()) == 4\n"
         "cfg = PlannerConfig(n_waypoints=16, n_starts=8, n_iters=60)\n"
         "p = crossing_problem(n_waypoints=16)\n"
-        "hlo = jax.jit(iamp.planner.plan, static_argnames='config').lower(p, config=cfg)"
-        ".as_text()\n"
+        "hlo = iamp.plan.lower(p, config=cfg).as_text()\n"
         "assert 'shard_map' in hlo or 'sharding' in hlo\n"
         "r = iamp.plan(p, config=cfg)\n"
         "assert r.status_name == 'ok' and float(r.max_bound) <= 0.05\n"
@@ -264,25 +272,26 @@ def test_starts_shard_over_devices():
     assert "sharded ok" in out.stdout
 
 
-def test_window_sphere_obstacles_and_warm_start():
+def test_window_sphere_obstacles_and_warm_start(problem):
     """The dynamic cost covers only config.window; static spheres are avoided; warm starts
-    seed start 1."""
-    r = iamp.robot.iiwa14()
+    seed start 1; a negative sphere radius is invalid input. Both problems have one
+    obstacle sphere, so one program is compiled."""
+    r = problem.robot
     cfg = PlannerConfig(n_waypoints=T, n_starts=4, n_iters=60, window=(0, 4))
-    base = crossing_problem(n_waypoints=T)
+    # a zero-radius sphere far away: no constraint, only the shape of the second problem
+    far = jnp.asarray([[10.0, 10.0, 10.0, 0.0]], jnp.float32)
+    base = dataclasses.replace(problem, obstacle_spheres=far)
     # the forearm blocks the middle of the line, outside the window [0, 4): no constraint
     res = iamp.plan(base, config=cfg)
     assert res.status_name == "ok"
     # window (0, 4) covers the intervals that start at waypoints 0-3; waypoint 4 ends one
     assert np.all(np.asarray(res.bound)[5:] == 0.0)
     assert np.all(np.asarray(res.bound_checks)[4 * cfg.substeps :] == 0.0)
-    # a static sphere where the forearm was must be avoided over the whole trajectory
+    # a static sphere on the line, outside the window, must be avoided over the whole
+    # trajectory (the forearm stays where it was: outside the window it constrains nothing)
     line = initial_trajectories(base, cfg)[0]
     mid = _moving_spheres(r, line[T // 2][None])[0, -3]
-    p = PlanningProblem.create(
-        r, base.q_start, base.q_goal, n_waypoints=T, duration=3.0,
-        obstacle_spheres=[[*mid[:3], 0.08]], warm=np.asarray(res.trajectory),
-    )  # fmt: skip
+    p = base.replace(obstacle_spheres=[[*mid[:3], 0.08]], warm=res.trajectory, use_warm=True)
     check = verify(line, p, cfg)
     assert float(check.clearance) < 0
     out = iamp.plan(p, config=cfg)
@@ -290,12 +299,6 @@ def test_window_sphere_obstacles_and_warm_start():
     np.testing.assert_allclose(
         np.asarray(initial_trajectories(p, cfg)[1]), np.asarray(res.trajectory), atol=1e-6
     )
-
-
-def test_fetch_arm_plans_too():
-    f = iamp.robot.fetch_arm()
-    q0 = np.array([-0.8, 0.3, 0.0, 1.2, 0.0, 0.5, 0.0])
-    qg = np.array([0.8, 0.3, 0.0, 1.2, 0.0, 0.5, 0.0])
-    p = PlanningProblem.create(f, q0, qg, n_waypoints=T, duration=3.0)
-    res = iamp.plan(p, config=CFG)
-    assert res.status_name == "ok" and float(res.self_clearance) >= 0
+    # a negative sphere radius: invalid input, never NaNs
+    bad = p.replace(obstacle_spheres=p.obstacle_spheres.at[0, 3].set(-0.1))
+    _assert_invalid_without_nans(iamp.plan(bad, config=cfg))

@@ -8,6 +8,7 @@ sweep bound against dense sampling, agreement with the kernels, and the braking 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -29,6 +30,7 @@ from iamp_jax.planner import (
 from iamp_jax.planner import verify as _verify_eager
 
 verify = jax.jit(_verify_eager, static_argnames="config")
+check_points_jit = jax.jit(check_points, static_argnames="config")
 
 
 def _moving(robot):
@@ -86,11 +88,17 @@ def test_fast_motion_caught_only_in_continuous_time():
     qs = np.stack([base + [a, 0, 0, 0, 0, 0, 0] for a in (-1.2, 0.0, 1.2)])
     mid = base + [-0.6, 0, 0, 0, 0, 0, 0]
     flange = np.asarray(robot.flange(jnp.asarray(mid, jnp.float32)))[:3, 3]
+    # both problems have one obstacle sphere and one human sphere (the human case gets a
+    # far, zero-radius obstacle; the static case has the weight-0 placeholder person), so
+    # each check compiles once
+    far = [[10.0, 10.0, 10.0, 0.0]]
     for kind in ("static", "human"):
         if kind == "static":
             kw = dict(obstacle_spheres=[[*flange, 0.04]])
         else:
-            kw = dict(human=static_human(flange[None], 0.01, 0.04, 3), delta=0.95)
+            kw = dict(
+                obstacle_spheres=far, human=static_human(flange[None], 0.01, 0.04, 3), delta=0.95
+            )
         p = PlanningProblem.create(robot, qs[0], qs[-1], n_waypoints=3, duration=20.0, **kw)
         p = p.replace(weights=p.weights)
         traj = jnp.asarray(qs, jnp.float32)
@@ -108,7 +116,9 @@ def _scenario(robot, rng, T, n_actions=2, H=4):
 @pytest.mark.parametrize("robot_name", ["iiwa14", "fetch_arm"])
 def test_monte_carlo_whole_body_continuous(robot_name):
     """Every status-ok plan: P(any robot sphere touches any human sphere) <= 1 - delta (+3
-    SE) at every waypoint and at 10 points between each pair, with 100k samples."""
+    SE) at every waypoint and at 10 points between each pair, with 20k samples (3 SE at
+    1 - delta = 0.1 is 0.006). Both arms plan (at least two of three queries ok, with
+    static and self clearance >= 0)."""
     robot = getattr(iamp.robot, robot_name)()
     T = 6
     cfg = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=40)
@@ -122,25 +132,30 @@ def test_monte_carlo_whole_body_continuous(robot_name):
         checked += 1
         times = np.asarray(p.times)
         ts = np.unique(np.concatenate([np.linspace(a, b, 12) for a, b in zip(times, times[1:])]))
-        P, se = monte_carlo_collision(p, res.trajectory, ts, n_samples=100_000, seed=checked)
+        P, se = monte_carlo_collision(p, res.trajectory, ts, n_samples=20_000, seed=checked)
         limit = 1 - float(p.delta)
         assert np.all(P <= limit + 3 * se)
         assert float(res.max_bound) <= limit
+        assert float(res.clearance) >= 0 and float(res.self_clearance) >= 0
     assert checked >= 2
 
 
 def _exhaustive(cp, problem, moving, risk, method):
     """Every pair with the kernels, at every check point."""
-    h = problem.human
+    idx = jnp.asarray(np.flatnonzero(moving))
+    args = (cp.spheres, cp.human_means, cp.human_covs, cp.human_radii)
+    return np.asarray(_exhaustive_jit(idx, problem.human.weights, *args, risk, method))
 
+
+@functools.partial(jax.jit, static_argnums=(6, 7))
+def _exhaustive_jit(idx, w, spheres, means, covs, radii, risk, method):
     def one(spheres, means, covs, radii):
-        args = (spheres[moving], h.weights, means, covs, radii)
+        args = (spheres[idx], w, means, covs, radii)
         if risk == "body":
             return kernels.body_collision_bound(*args, method=method)
         return jnp.max(kernels.collision_bound_matrix(*args, method=method))
 
-    fn = jax.jit(jax.vmap(one, in_axes=(0, 1, 1, 0)))
-    return np.asarray(fn(cp.spheres, cp.human_means, cp.human_covs, cp.human_radii))
+    return jax.vmap(one, in_axes=(0, 1, 1, 0))(spheres, means, covs, radii)
 
 
 @pytest.mark.parametrize("risk", ["body", "pair"])
@@ -154,14 +169,14 @@ def test_verify_never_below_exhaustive_and_equal_when_all_pairs_exact(risk, subs
         p = _scenario(robot, rng, T, n_actions=3, H=3)
         traj = jnp.asarray(np.linspace(p.q_start, p.q_goal, T))
         cfg = PlannerConfig(n_waypoints=T, risk=risk, substeps=substeps, verify_pairs=4)
-        cp = jax.jit(check_points, static_argnames="config")(traj, p, cfg)
+        cp = check_points_jit(traj, p, cfg)
         truth = _exhaustive(cp, p, moving, risk, "min")
         got = np.asarray(verify(traj, p, cfg).bound_checks)
         assert np.all(got >= truth * (1 - 1e-4) - 1e-12)
         every = dataclasses.replace(cfg, verify_pairs=int(moving.sum()) * 3)
-        got = np.asarray(verify(traj, p, every).bound_checks)
-        np.testing.assert_allclose(got, truth, rtol=2e-4, atol=1e-12)
-        assert float(verify(traj, p, every).max_bound) == pytest.approx(truth.max(), rel=2e-4)
+        check = verify(traj, p, every)
+        np.testing.assert_allclose(np.asarray(check.bound_checks), truth, rtol=2e-4, atol=1e-12)
+        assert float(check.max_bound) == pytest.approx(truth.max(), rel=2e-4)
 
 
 def test_min_bound_no_looser_than_volume():
@@ -176,7 +191,9 @@ def test_min_bound_no_looser_than_volume():
 def test_braking_within_limits_and_reports_unsafe():
     robot = iamp.robot.iiwa14()
     T = 12
-    cfg = PlannerConfig(n_waypoints=T)
+    # the config and problem shapes of the iamp_jax.planner docstring example: one compiled
+    # plan for both (through the session's compilation cache)
+    cfg = PlannerConfig(n_waypoints=T, n_starts=4, n_iters=20)
     q0 = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
     qd = np.array([1.2, -0.8, 0.5, 0.9, 0.0, 0.0, 1.0])
     p = PlanningProblem.create(robot, q0, q0, n_waypoints=T, duration=1.5, qd_start=qd)
@@ -188,11 +205,12 @@ def test_braking_within_limits_and_reports_unsafe():
     assert float(b.stop_time) == pytest.approx(np.max(np.abs(qd) / (0.9 * a_max)), rel=1e-5)
     # the stop point is where uniform deceleration ends: q0 + qd t_s / 2
     np.testing.assert_allclose(q[-1], q0 + qd * float(b.stop_time) / 2, atol=1e-5)
-    # a person right where the arm is: even braking is not safe, and the result says so
+    # a person right where the arm stops: even braking is not safe, and the result says so
+    # (one sphere, the shape of the placeholder person of p: brake compiles once)
     S = np.asarray(robot.spheres(jnp.asarray(q[-1], jnp.float32)))[_moving(robot)]
-    unsafe = p.replace(human=static_human(S[-3:, :3], 0.02, 0.06, T))
-    res = iamp.plan(unsafe, config=dataclasses.replace(cfg, n_starts=4, n_iters=10))
-    fb = hold_if_infeasible(res, unsafe, 0.5, dataclasses.replace(cfg, n_starts=4, n_iters=10))
+    unsafe = p.replace(human=static_human(S[-1:, :3], 0.02, 0.06, T))
+    res = iamp.plan(unsafe, config=cfg)
+    fb = hold_if_infeasible(res, unsafe, 0.5, cfg)
     assert not res.ok and bool(fb.braking) and not bool(fb.safe) and float(fb.delay) == 0.5
 
 
@@ -200,9 +218,9 @@ def test_new_functions_reject_bad_input():
     robot = iamp.robot.iiwa14()
     with pytest.raises(ValueError, match=r"q and dq must have shape \(7,\)"):
         robot.swept_spheres(np.zeros(7), np.zeros(6))
-    p = random_problem(robot, 0, n_waypoints=4)
-    traj = np.linspace(p.q_start, p.q_goal, 4)
+    p = random_problem(robot, 0, n_waypoints=6)  # the shapes of the scenarios above
+    traj = np.linspace(p.q_start, p.q_goal, 6)
     with pytest.raises(ValueError, match="within the problem's waypoint times"):
         monte_carlo_collision(p, traj, [-1.0, 0.5])
     with pytest.raises(ValueError, match="no safe start and goal"):
-        random_problem(robot, 0, n_waypoints=4, radius=2.0, max_tries=2)
+        random_problem(robot, 0, n_waypoints=6, radius=2.0, max_tries=2)
