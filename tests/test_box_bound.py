@@ -477,6 +477,10 @@ def test_matrix_and_max_method(rng):
     radii = rng.uniform(0.04, 0.1, H)
     w = np.array([0.6, 0.4])
     mix = jax.jit(kernels.mixture_collision_bound, static_argnames=("method", "iters"))
+    # jitted helpers (their agreement with the loop is the point; eager, vmap compiles op
+    # by op)
+    matrix = jax.jit(kernels.collision_bound_matrix, static_argnames=("method", "iters"))
+    worst = jax.jit(kernels.max_collision_bound, static_argnames=("method", "iters"))
     for method in ("box", "min"):  # "volume": tests/test_collision.py
         loop = np.zeros((T, R, H))
         for t in range(T):
@@ -486,13 +490,11 @@ def test_matrix_and_max_method(rng):
                     loop[t, j, h] = float(
                         mix(w, means[:, t, h], covs[:, t, h], robot[t, j, :3], rad, method=method)
                     )
-        mat = kernels.collision_bound_matrix(
-            robot[0], w, means[:, 0], covs[:, 0], radii, method=method
-        )
+        mat = matrix(robot[0], w, means[:, 0], covs[:, 0], radii, method=method)
         np.testing.assert_allclose(np.asarray(mat), loop[0], rtol=1e-5, atol=1e-12)
-        bound, _ = kernels.max_collision_bound(robot, w, means, covs, radii, method=method)
+        bound, _ = worst(robot, w, means, covs, radii, method=method)
         np.testing.assert_allclose(np.asarray(bound), loop.reshape(T, -1).max(1), rtol=1e-5)
-    default = kernels.collision_bound_matrix(robot[0], w, means[:, 0], covs[:, 0], radii)
+    default = matrix(robot[0], w, means[:, 0], covs[:, 0], radii)
     np.testing.assert_allclose(np.asarray(default), np.asarray(mat), rtol=1e-6)
 
 

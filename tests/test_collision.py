@@ -181,7 +181,9 @@ def test_batched_helpers_match_loop(rng):
     covs = np.stack([[[random_cov(rng) for _ in range(H)] for _ in range(T)] for _ in range(A)])
     radii = rng.uniform(0.04, 0.1, H)
     w = np.array([0.6, 0.4])
-    bound, arg = kernels.max_collision_bound(robot, w, means, covs, radii)
+    # jitted helpers (their agreement with the loop is the point; eager, vmap compiles op
+    # by op)
+    bound, arg = jax.jit(kernels.max_collision_bound)(robot, w, means, covs, radii)
     mix = jax.jit(kernels.mixture_collision_bound)
     loop = np.zeros((T, R, H))
     for t in range(T):
@@ -193,7 +195,7 @@ def test_batched_helpers_match_loop(rng):
     np.testing.assert_allclose(np.asarray(bound), loop.reshape(T, -1).max(1), rtol=1e-5, atol=1e-12)
     for t in range(T):
         np.testing.assert_allclose(loop[t, arg[t, 0], arg[t, 1]], loop[t].max(), rtol=1e-5)
-    mat = kernels.collision_bound_matrix(robot[0], w, means[:, 0], covs[:, 0], radii)
+    mat = jax.jit(kernels.collision_bound_matrix)(robot[0], w, means[:, 0], covs[:, 0], radii)
     np.testing.assert_allclose(np.asarray(mat), loop[0], rtol=1e-5, atol=1e-12)
 
 
