@@ -8,6 +8,7 @@ from . import metrics as metrics
 from . import planner as planner
 from . import predict as predict
 from . import robot as robot
+from . import sim as sim
 from . import task as task
 from ._version import __version__ as __version__
 
@@ -21,6 +22,7 @@ __all__ = [
     "predict",
     "robot",
     "planner",
+    "sim",
     "plan",
     "metrics",
     "__version__",

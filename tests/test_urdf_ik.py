@@ -46,7 +46,7 @@ def test_from_urdf_agrees_with_from_mjcf():
 def test_from_urdf_mesh_links_are_covered():
     rtbdata = pytest.importorskip("rtbdata")
     from iamp_jax.robot import coverage_report, medial_cover
-    from iamp_jax.robot._robot import _urdf_collisions
+    from iamp_jax.robot._urdf import _urdf_collisions
 
     urdf = (
         Path(rtbdata.__file__).parent
@@ -64,14 +64,18 @@ def test_from_urdf_mesh_links_are_covered():
 def test_from_urdf_errors(tmp_path):
     with pytest.raises(ValueError, match="no such URDF"):
         robot.Robot.from_urdf(tmp_path / "missing.urdf")
-    bad = (
-        (DATA / "iiwa14.urdf")
-        .read_text()
-        .replace('<joint name="a3" type="revolute">', '<joint name="a3" type="prismatic">')
-    )
+    text = (DATA / "iiwa14.urdf").read_text()
+    bad = text.replace('<joint name="a3" type="revolute">', '<joint name="a3" type="planar">')
     (tmp_path / "p.urdf").write_text(bad)
-    with pytest.raises(ValueError, match="'a3'.*prismatic"):
+    with pytest.raises(ValueError, match=r"joint 'a3' \(planar\) lies between base_link"):
         robot.Robot.from_urdf(tmp_path / "p.urdf")
+    bad = text.replace('<joint name="a3" type="revolute">', '<joint name="a3" type="ball">')
+    (tmp_path / "b.urdf").write_text(bad)
+    with pytest.raises(ValueError, match="joint 'a3' has type 'ball'; URDF joint types are"):
+        robot.Robot.from_urdf(tmp_path / "b.urdf")
+    (tmp_path / "x.urdf").write_text(text.replace("</robot>", ""))
+    with pytest.raises(ValueError, match="is not valid XML"):
+        robot.Robot.from_urdf(tmp_path / "x.urdf")
 
 
 def test_ik_reaches_reachable_targets():

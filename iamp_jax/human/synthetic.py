@@ -84,7 +84,19 @@ from ..task import TaskOrder
 from ._data import Demonstration, MotionDatabase
 from ._skeleton import KINECT_UPPER_10
 
-__all__ = ["TableTaskConfig", "table_task", "arrangement_positions", "ARRANGEMENTS"]
+__all__ = [
+    "TableTaskConfig",
+    "table_task",
+    "arrangement_positions",
+    "ARRANGEMENTS",
+    "draw_subject",
+    "subject_summary",
+    "rest_positions",
+    "action_motion",
+    "body_poses",
+    "observe",
+    "idle_motion",
+]
 
 ARRANGEMENTS = {"1x4": (0, 1, 2, 3), "2x2": (1, 2, 5, 6), "2x4": (0, 1, 2, 3, 4, 5, 6, 7)}
 """Object ids used by each arrangement of the paper's Fig. 4."""
@@ -315,7 +327,8 @@ def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None):
     return p0 + s * d + bump * (lift * np.array([0.0, 0.0, 1.0]) + lateral * side)
 
 
-def _idle(p, n, rng, amp=0.004):
+def idle_motion(p, n, rng, amp=0.004):
+    """(n, 3) an idle hand at p: a 0.3 Hz sway of ``amp`` m per axis with random phases."""
     t = np.arange(n) / 15.0
     ph = rng.uniform(0, 2 * np.pi, 3)
     return p + amp * np.sin(2 * np.pi * 0.3 * t[:, None] + ph)
@@ -386,8 +399,8 @@ def _subject_meta(subj) -> dict:
     return out
 
 
-def _pose_sequence(hand_r, hand_l, subj, config):
-    """Full KINECT_UPPER_10 poses (T, 10, 3) from both hand trajectories."""
+def body_poses(hand_r, hand_l, subj, config):
+    """Full KINECT_UPPER_10 poses (T, 10, 3) from both hands' trajectories (T, 3), m."""
     H = subj["height"]
     T = len(hand_r)
     sh_h = 0.30 * H / 1.75 + subj["shoulder_offset"]
@@ -427,73 +440,121 @@ def _hand_for(target_y: float, subj) -> str:
     return "left" if target_y <= mid + cross else "right"
 
 
-def _demonstration(
-    rng, subj, config: TableTaskConfig, objects, order
-) -> tuple[np.ndarray, np.ndarray]:
-    fps = config.fps
+def rest_positions(subject: dict, config: TableTaskConfig) -> dict[str, np.ndarray]:
+    """Rest position (3,) of each hand ("right", "left") of a subject, m."""
     rest = {
-        "right": np.array([config.person_x - 0.25, 0.15 + subj["seat_y"], 0.03]),
-        "left": np.array([config.person_x - 0.25, -0.15 + subj["seat_y"], 0.03]),
+        "right": np.array([config.person_x - 0.25, 0.15 + subject["seat_y"], 0.03]),
+        "left": np.array([config.person_x - 0.25, -0.15 + subject["seat_y"], 0.03]),
     }
-    rest = {s: p + subj["rest_offset"][s] for s, p in rest.items()}
-    frames = {"right": [], "left": []}
-    labels = []
-    ids = list(config.ids)
-    xrng, warp = subj["xrng"], subj["warp"]
+    return {s: p + subject["rest_offset"][s] for s, p in rest.items()}
+
+
+def action_motion(rng, subject: dict, config: TableTaskConfig, rest, target, lead_in=True):
+    """One ``Take`` action's hand motion at ``config.fps``: idle, reach, grasp, carry back.
+
+    The hand is chosen by the subject's handedness rule; the other hand idles. Shared by
+    ``table_task`` and the closed loop's simulated person (``iamp_jax.sim``).
+
+    Args:
+      rng: numpy Generator (the draws are those of ``table_task``).
+      subject: a subject from ``draw_subject``.
+      config: the task configuration.
+      rest: {"right", "left"} rest positions (3,), m (``rest_positions``).
+      target: (3,) hand position at the grasp, m.
+      lead_in: start with the idle before the reach (False: reach at once, drawing no
+        idle; the closed loop's "blocking" person).
+
+    Returns:
+      ``(side, hand (n, 3), other (n, 3), phases)``: the moving hand's name, both hands'
+      positions, and the frame index where the reach starts, the grasp starts and the
+      carry starts.
+    """
+    fps = config.fps
+    xrng, warp = subject["xrng"], subject["warp"]
 
     def nframes(lo_hi, scale=1.0):
         return max(2, int(round(rng.uniform(*lo_hi) * scale * fps)))
 
     def lift():
-        return rng.uniform(*config.lift) * subj["lift_scale"]
+        return rng.uniform(*config.lift) * subject["lift_scale"]
 
+    target = np.asarray(target, np.float64)
+    side = _hand_for(target[1], subject)
+    other = "left" if side == "right" else "right"
+    speed = subject["speed"]
+    lateral = rng.normal(0, 1) * subject["curvature"]
+    seq = [idle_motion(rest[side], nframes(config.idle, speed), rng)] if lead_in else []
+    n_reach, pause = nframes(config.reach_duration, speed), None
+    if xrng.random() < subject["hesitation"]:
+        at = xrng.uniform(*config.hesitation_at)
+        extra = max(1, int(round(xrng.uniform(*config.hesitation_s) * fps)))
+        depth = xrng.uniform(*config.hesitation_depth)
+        n_total = n_reach + extra
+        pause = (at, extra / n_total, depth, _RAMP_S * fps / n_total)
+        n_reach = n_total
+    seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause))
+    seq.append(idle_motion(target, nframes(config.grasp_dwell, speed), rng, amp=0.002))
+    seq.append(
+        _move(
+            target,
+            rest[side],
+            nframes(config.reach_duration, speed),
+            lift(),
+            -0.5 * lateral,
+            warp,
+        )
+    )
+    starts = np.cumsum([0] + [len(x) for x in seq])[-4:-1]
+    hand_seq = np.concatenate(seq)
+    other_seq = idle_motion(rest[other], len(hand_seq), rng)
+    return side, hand_seq, other_seq, tuple(int(x) for x in starts)
+
+
+def _demonstration(
+    rng, subj, config: TableTaskConfig, objects, order
+) -> tuple[np.ndarray, np.ndarray]:
+    rest = rest_positions(subj, config)
+    frames = {"right": [], "left": []}
+    labels = []
+    ids = list(config.ids)
     for obj_id in order:
         a = ids.index(obj_id)
         target = objects[a] + np.array([0.0, 0.0, 0.03])
-        side = _hand_for(target[1], subj)
+        side, hand_seq, other_seq, _ = action_motion(rng, subj, config, rest, target)
         other = "left" if side == "right" else "right"
-        speed = subj["speed"]
-        lateral = rng.normal(0, 1) * subj["curvature"]
-        seq = [_idle(rest[side], nframes(config.idle, speed), rng)]
-        n_reach, pause = nframes(config.reach_duration, speed), None
-        if xrng.random() < subj["hesitation"]:
-            at = xrng.uniform(*config.hesitation_at)
-            extra = max(1, int(round(xrng.uniform(*config.hesitation_s) * fps)))
-            depth = xrng.uniform(*config.hesitation_depth)
-            n_total = n_reach + extra
-            pause = (at, extra / n_total, depth, _RAMP_S * fps / n_total)
-            n_reach = n_total
-        seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause))
-        seq.append(_idle(target, nframes(config.grasp_dwell, speed), rng, amp=0.002))
-        seq.append(
-            _move(
-                target,
-                rest[side],
-                nframes(config.reach_duration, speed),
-                lift(),
-                -0.5 * lateral,
-                warp,
-            )
-        )
-        hand_seq = np.concatenate(seq)
         frames[side].append(hand_seq)
-        frames[other].append(_idle(rest[other], len(hand_seq), rng))
+        frames[other].append(other_seq)
         labels.append(np.full(len(hand_seq), a))
-    tail = nframes(config.idle)
+    tail = max(2, int(round(rng.uniform(*config.idle) * config.fps)))
     for s in ("right", "left"):
-        frames[s].append(_idle(rest[s], tail, rng))
+        frames[s].append(idle_motion(rest[s], tail, rng))
     labels.append(np.full(tail, labels[-1][-1]))
-    poses = _pose_sequence(
+    poses = body_poses(
         np.concatenate(frames["right"]), np.concatenate(frames["left"]), subj, config
     )
     return poses, np.concatenate(labels)
 
 
-def _observe(rng, truth, subj, config: TableTaskConfig):
-    """Kinect v1 observation model: bias, jitter, depth noise, inferred joints, dropouts."""
+def observe(rng, truth, subject: dict, config: TableTaskConfig, dropout=None):
+    """Kinect v1 observation model: bias, jitter, depth noise, inferred joints, dropouts.
+
+    Shared by ``table_task`` (whole demonstrations) and the closed loop's online sensor
+    (``iamp_jax.sim``, one frame at a time: pass the returned dropout state back in).
+
+    Args:
+      rng: numpy Generator.
+      truth: (T, J, 3) noise-free joint positions, m.
+      subject: a subject from ``draw_subject`` (its bias and jitter levels).
+      config: the noise parameters.
+      dropout: None (start the dropout chain from its stationary distribution) or the
+        chain's state (bool: in a dropout) after the previous frame.
+
+    Returns:
+      ``(obs (T, J, 3) with NaN where untracked, valid (T, J), inferred (T, J), state)``.
+    """
     T, J, _ = truth.shape
-    obs = truth + subj["bias"][None]
-    obs = obs + rng.normal(size=(T, J, 3)) * subj["jitter"][None, :, None]
+    obs = truth + subject["bias"][None]
+    obs = obs + rng.normal(size=(T, J, 3)) * subject["jitter"][None, :, None]
     cam = np.asarray(config.camera_position)
     ray = obs - cam
     depth = np.linalg.norm(ray, axis=-1, keepdims=True)
@@ -508,17 +569,39 @@ def _observe(rng, truth, subj, config: TableTaskConfig):
         obs[near, j] += rng.normal(0, config.inferred_noise, (near.sum(), 3))
     # whole-skeleton dropouts: a two-state Markov chain with mean run dropout_run_s
     valid = np.ones((T, J), bool)
+    state = bool(dropout) if dropout is not None else False
     if config.dropout_fraction > 0:
         p_end = 1.0 / max(config.dropout_run_s * config.fps, 1.0)
         f = config.dropout_fraction
         p_start = f * p_end / (1 - f)
-        state = rng.random() < f
+        if dropout is None:
+            state = rng.random() < f
         for t in range(T):
             state = (rng.random() >= p_end) if state else (rng.random() < p_start)
             if state:
                 valid[t] = False
     obs[~valid] = np.nan
-    return obs, valid, inferred & valid
+    return obs, valid, inferred & valid, bool(state)
+
+
+def draw_subject(config: TableTaskConfig | None = None, seed: int = 0, name: str = "sim"):
+    """One subject's parameters, drawn as ``table_task`` draws its subjects.
+
+    A seed that no training database used gives a person the predictor never saw (the
+    closed loop's simulated person). The returned dict is what ``action_motion``,
+    ``body_poses`` and ``observe`` take; its JSON-ready summary is ``subject_summary``.
+    """
+    config = config or TableTaskConfig()
+    srng, xrng = np.random.default_rng(seed), np.random.default_rng([seed, 1])
+    subj = _subject(srng, xrng, config, 0)
+    subj["name"] = name
+    subj["rng"] = srng
+    return subj
+
+
+def subject_summary(subject: dict) -> dict:
+    """The drawn parameters of a subject, JSON-ready (as in ``db.meta["subjects"]``)."""
+    return _subject_meta(subject)
 
 
 def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides) -> MotionDatabase:
@@ -560,7 +643,7 @@ def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides
             seq = order.sample(srng, subj["priority"], config.preference_strength)
             truth, labels = _demonstration(srng, subj, config, objects, seq)
             if config.noise:
-                obs, valid, inferred = _observe(srng, truth, subj, config)
+                obs, valid, inferred, _ = observe(srng, truth, subj, config)
             else:
                 obs, valid, inferred = truth.copy(), np.ones(truth.shape[:2], bool), None
             demos.append(

@@ -15,6 +15,10 @@ import jax.numpy as jnp
 __all__ = ["HumanPrediction"]
 
 
+SOURCES = ("exact", "nearest-progress")
+"""Values of ``HumanPrediction.source``."""
+
+
 def _growth(coef, power, t):
     """D(t) = coef t^power (0 at t <= 0, gradient-safe); t broadcasts against coef."""
     t = jnp.asarray(t)
@@ -59,8 +63,15 @@ class HumanPrediction:
     """(J, 3) b of the growth model."""
     dt: float = field(metadata=dict(static=True), default=1 / 15)
     """Time between predicted frames, s."""
-    source: str = field(metadata=dict(static=True), default="exact")
-    """How the progress state was served: "exact" or "nearest-progress"."""
+    source_code: jax.Array | int = 0
+    """() int: how the progress state was served, an index into ``SOURCES`` (0 "exact",
+    1 "nearest-progress"). A leaf, so a prediction passed into jitted code never
+    retraces when it changes; read it as ``source``."""
+
+    @property
+    def source(self) -> str:
+        """How the progress state was served: "exact" or "nearest-progress"."""
+        return SOURCES[int(self.source_code)]
 
     @property
     def horizon(self) -> float:

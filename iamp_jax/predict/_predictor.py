@@ -85,7 +85,7 @@ from ..task import progress_key, progress_states
 from ._baselines import damped_velocity, fit_gains
 from ._coherence import TemporalCoherence
 from ._ivm import IVM, IVMParams, ivm_predict_proba
-from ._prediction import HumanPrediction, _growth
+from ._prediction import SOURCES, HumanPrediction, _growth
 from ._spgp import SPGP, SPGPParams, spgp_predict
 from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
@@ -422,6 +422,17 @@ class IntentionPredictor:
         if not hasattr(self, "models_"):
             raise ValueError("this IntentionPredictor is not fitted yet; call fit(db) first.")
 
+    def warm_up(self) -> float:
+        """Compile the online path of every progress state now (a control loop calls this
+        before its first step, so that no step compiles). Returns the seconds it took."""
+        self._check_fitted()
+        t0 = time.perf_counter()
+        n_p, J = self.config_.features.n_p, self.skeleton_.n_joints
+        pose = np.zeros((n_p, J, 3), np.float32)
+        for key in self.models_:
+            jax.block_until_ready(self.predict(pose, np.asarray(key)).mean)
+        return time.perf_counter() - t0
+
     def _serve(self, progress) -> tuple[tuple[int, ...], str]:
         key = progress_key(progress)
         if key in self.models_:
@@ -501,7 +512,7 @@ class IntentionPredictor:
             growth_coef=cal.growth_coef,
             growth_power=cal.growth_power,
             dt=1.0 / self.fps_,
-            source=source,
+            source_code=np.int32(SOURCES.index(source)),
         )
 
     # ---- persistence -------------------------------------------------------------------

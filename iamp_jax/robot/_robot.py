@@ -1,6 +1,7 @@
 """Robot kinematics compiled from a model file into an unrolled JAX function (DESIGN.md 5.8).
 
-Models are parsed with MuJoCo (MJCF); the kinematic tree becomes a ``Robot`` pytree:
+Models are parsed with MuJoCo (MJCF) or from URDF (``_urdf``); the kinematic tree becomes a
+``Robot`` pytree:
 - per-link local transforms, joint axes and anchors as arrays (leaves);
 - the tree structure as static tuples.
 ``fk`` walks the tree in a Python loop that tracing unrolls: no ``mjx``, no scan. MuJoCo C
@@ -20,6 +21,7 @@ import numpy as np
 
 from ._spheres import Shape, cover_shape
 from ._sweep import joint_axes, lever_arms, sweep_bound
+from ._urdf import CONTINUOUS_LIMIT, load_urdf
 
 __all__ = ["Robot", "iiwa14", "fetch_arm"]
 
@@ -53,9 +55,12 @@ def _axis_angle(axis, angle):
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Robot:
-    """A serial or tree-structured arm with revolute joints.
+    """A serial or tree-structured arm with revolute, continuous and prismatic joints.
 
     Arrays are leaves (so base pose and limits can be traced); the structure is static.
+    Joint values are rad for revolute and continuous joints, m for prismatic ones (see
+    ``joint_types``); their limits, velocities and accelerations follow (rad/s or m/s,
+    rad/s^2 or m/s^2).
     """
 
     local: jax.Array
@@ -67,11 +72,12 @@ class Robot:
     base: jax.Array
     """(4, 4) pose of the robot base in the world frame."""
     q_limits: jax.Array
-    """(dof, 2) joint position limits, rad."""
+    """(dof, 2) joint position limits, rad (m for prismatic joints); finite: continuous
+    joints get +-2 pi."""
     v_limits: jax.Array
-    """(dof,) joint velocity limits, rad/s."""
+    """(dof,) joint velocity limits, rad/s (m/s)."""
     a_limits: jax.Array
-    """(dof,) joint acceleration limits, rad/s^2."""
+    """(dof,) joint acceleration limits, rad/s^2 (m/s^2)."""
     sphere_local: jax.Array
     """(S, 3) collision sphere centres in their link frames, m."""
     sphere_radius: jax.Array
@@ -82,6 +88,8 @@ class Robot:
     """Index into q driving each link (-1: fixed)."""
     link_names: tuple[str, ...] = field(metadata=dict(static=True), default=())
     joint_names: tuple[str, ...] = field(metadata=dict(static=True), default=())
+    joint_types: tuple[str, ...] = field(metadata=dict(static=True), default=())
+    """"revolute", "continuous" or "prismatic" per joint."""
     name: str = field(metadata=dict(static=True), default="robot")
     sphere_link: tuple[int, ...] = field(metadata=dict(static=True), default=())
     """Link index of every collision sphere."""
@@ -103,6 +111,11 @@ class Robot:
     def n_links(self) -> int:
         return len(self.parents)
 
+    @property
+    def prismatic(self) -> tuple[bool, ...]:
+        """Whether each joint is prismatic (translates along its axis)."""
+        return tuple(t == "prismatic" for t in self.joint_types) or (False,) * self.dof
+
     # ---- loading ----------------------------------------------------------------------
 
     @classmethod
@@ -110,7 +123,8 @@ class Robot:
         """Parse an MJCF file with MuJoCo.
 
         Every body below the world becomes a link, in MuJoCo's tree order. Hinge joints
-        drive their links; bodies without joints are fixed links. Velocity and
+        drive their links (an unlimited hinge is a continuous joint with limits +-2 pi);
+        bodies without joints are fixed links. Velocity and
         acceleration limits come from the ``<custom><numeric name="velocity_limits">`` and
         ``"acceleration_limits"`` entries, defaulting to inf.
 
@@ -130,111 +144,61 @@ class Robot:
         return cls._from_mjmodel(m, base, name=path.stem)
 
     @classmethod
-    def from_urdf(cls, path, base=None, *, end_link=None, package_dirs=None) -> Robot:
-        """Parse a URDF with pytorch-kinematics (the ``[urdf]`` extra).
+    def from_urdf(
+        cls,
+        path,
+        base=None,
+        *,
+        base_link=None,
+        end_link=None,
+        locked=None,
+        package_dirs=None,
+    ) -> Robot:
+        """Load the arm chain of a URDF (read in float64; meshes with trimesh, the
+        ``[urdf]`` extra).
 
-        Kinematics come from pytorch-kinematics' chain; collision geometry (boxes,
-        cylinders, spheres, meshes read with trimesh) from the URDF's ``<collision>``
-        elements. ``package://pkg/rel`` mesh paths resolve through ``package_dirs[pkg]``,
-        else against the URDF's folder and its parents.
+        Only the chain from ``base_link`` to ``end_link`` becomes the robot: its revolute,
+        continuous and prismatic joints are the robot's joints, in chain order, and its
+        links (fixed ones included) are the robot's links, ``end_link`` last. Links off
+        the chain (wheels, a head, fingers below ``end_link``, other arms) are held at
+        their default pose (``locked`` value, else 0 clipped into the limits) and their
+        collision geometry is kept as static geometry of the chain link they hang from.
+        Continuous joints get limits of +-2 pi; mimic joints and joints with
+        ``lower == upper`` are held; a missing collision mesh becomes a primitive with a
+        warning. The rules, in full, are in the ``_urdf`` module docstring.
 
         Args:
-          path: the .urdf file.
-          base: optional (4, 4) base pose.
-          end_link: the flange / tool link (default: the leaf with the most joints above
-            it); it becomes the last link.
-          package_dirs: optional {package name: folder}.
+          path: the .urdf file (expand .xacro files first).
+          base: optional (4, 4) pose of ``base_link`` in the world (default identity).
+          base_link: the link fixed to the base (default: the URDF's root). Links not
+            below it are dropped.
+          end_link: the flange / tool link (default: the leaf below ``base_link`` with
+            the most movable joints above it); it becomes the last link.
+          locked: optional {joint name: value} of joints held fixed (rad, or m for
+            prismatic joints), e.g. ``{"torso_lift_joint": 0.2}``: a locked chain joint
+            is folded into a fixed transform; a locked joint off the chain sets the pose
+            of its static geometry.
+          package_dirs: optional {package name: folder} for ``package://`` meshes.
+
+        Returns:
+          the Robot, with ``a_limits`` = inf (URDFs carry no acceleration limits).
+
+        Raises:
+          ValueError: a missing or malformed file, unknown ``base_link`` / ``end_link`` /
+            ``locked`` names, a ``locked`` value outside the joint's limits, a floating or
+            planar joint on the chain, a mimic chain joint whose leader is free.
         """
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"no such URDF file: {path}")
-        try:
-            import pytorch_kinematics as pk
-        except ImportError:
-            raise ValueError(
-                "Robot.from_urdf needs pytorch-kinematics: pip install 'iamp-jax[urdf]'."
-            ) from None
-        text = path.read_text()
-        try:
-            chain = pk.build_chain_from_urdf(text.encode())
-        except Exception as e:
-            raise ValueError(f"pytorch-kinematics could not parse {path}: {e}") from None
-        collisions = _urdf_collisions(text, path, package_dirs or {})
-        return cls._from_pk_chain(chain, collisions, base, end_link, path.stem)
-
-    @classmethod
-    def _from_pk_chain(cls, chain, collisions, base, end_link, name) -> Robot:
-        def mat(t):
-            return t.get_matrix()[0].detach().cpu().double().numpy()
-
-        def depth(f):
-            return (f.joint.joint_type != "fixed") + max((depth(c) for c in f.children), default=0)
-
-        def contains(f, link):
-            return f.link.name == link or any(contains(c, link) for c in f.children)
-
-        root = chain._root
-        if end_link is None:
-            node = root
-            while node.children:
-                node = max(node.children, key=depth)
-            end_link = node.link.name
-        elif not contains(root, end_link):
-            raise ValueError(f"end_link {end_link!r} is not a link of the URDF.")
-        order = []
-
-        def visit(f, parent):
-            order.append((f, parent))
-            me = len(order) - 1
-            for c in sorted(f.children, key=lambda c: contains(c, end_link)):
-                visit(c, me)
-
-        visit(root, -1)
-        kin = dict(local=[], axis=[], anchor=[], parents=[], joint_of=[], link_names=[])
-        joints, limits, vlims = [], [], []
-        for f, parent in order:
-            j = f.joint
-            if (
-                not np.allclose(mat(f.link.offset), np.eye(4))
-                if f.link.offset is not None
-                else False
-            ):
-                raise ValueError(f"link {f.link.name!r} has a link offset, which is unsupported.")
-            kin["local"].append(np.eye(4) if j.offset is None else mat(j.offset))
-            kin["parents"].append(parent)
-            kin["link_names"].append(f.link.name)
-            kin["anchor"].append(np.zeros(3))
-            if j.joint_type == "fixed":
-                kin["axis"].append(np.zeros(3))
-                kin["joint_of"].append(-1)
-                continue
-            if j.joint_type not in ("revolute", "continuous"):
-                raise ValueError(
-                    f"joint {j.name!r} (link {f.link.name!r}) is a {j.joint_type} joint; "
-                    "iamp-jax robots support revolute and continuous joints (hold others "
-                    "fixed in the URDF)."
-                )
-            ax = j.axis.detach().cpu().double().numpy()
-            kin["axis"].append(ax / np.linalg.norm(ax))
-            kin["joint_of"].append(len(joints))
-            joints.append(j.name)
-            lim = j.limits if j.limits is not None and j.joint_type == "revolute" else None
-            limits.append([-np.inf, np.inf] if lim is None else [float(lim[0]), float(lim[1])])
-            vl = getattr(j, "velocity_limits", None)
-            vlims.append(np.inf if vl is None else float(abs(vl[1])))
-        if not joints:
-            raise ValueError("the URDF has no revolute joints.")
-        shapes = [collisions.get(f.link.name, []) for f, _ in order]
-        return cls._build(
-            **kin,
-            q_limits=limits,
-            v_limits=vlims,
-            a_limits=np.full(len(joints), np.inf),
-            joint_names=joints,
-            shapes=shapes,
-            base=base,
-            name=name,
+        kin = load_urdf(
+            path,
+            base_link=base_link,
+            end_link=end_link,
+            locked=locked,
+            package_dirs=package_dirs,
         )
+        return cls._build(**kin, base=base)
 
     @classmethod
     def _from_mjmodel(cls, m, base=None, name="robot") -> Robot:
@@ -246,15 +210,8 @@ class Robot:
             int(mujoco.mjtJoint.mjJNT_BALL): "ball",
             int(mujoco.mjtJoint.mjJNT_FREE): "free",
         }
-        local, axis, anchor, parents, joint_of, links, joints, limits = (
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
-            [],
+        local, axis, anchor, parents, joint_of, links, joints, limits, types = (
+            [] for _ in range(9)
         )
         for b in range(1, m.nbody):
             T = np.eye(4)
@@ -282,8 +239,10 @@ class Robot:
             anchor.append(m.jnt_pos[j].copy())
             joint_of.append(len(joints))
             joints.append(jname)
-            lim = m.jnt_range[j] if m.jnt_limited[j] else np.array([-np.inf, np.inf])
+            limited = bool(m.jnt_limited[j])
+            lim = m.jnt_range[j] if limited else np.array([-CONTINUOUS_LIMIT, CONTINUOUS_LIMIT])
             limits.append(lim)
+            types.append("revolute" if limited else "continuous")
         if not joints:
             raise ValueError("the model has no hinge joints.")
 
@@ -309,6 +268,7 @@ class Robot:
             joint_of=joint_of,
             link_names=links,
             joint_names=joints,
+            joint_types=types,
             shapes=shapes,
             base=base,
             name=name,
@@ -321,6 +281,14 @@ class Robot:
         if base.shape != (4, 4):
             raise ValueError(f"base must be a (4, 4) pose, got {base.shape}.")
         parents, joint_of = tuple(kin.pop("parents")), tuple(kin.pop("joint_of"))
+        types = tuple(kin.pop("joint_types"))
+        q_lim = np.asarray(kin["q_limits"], np.float64).reshape(-1, 2)
+        for j, t in enumerate(types):
+            if t == "prismatic" and not np.all(np.isfinite(q_lim[j])):
+                raise ValueError(
+                    f"prismatic joint {kin['joint_names'][j]!r} needs finite limits (m): the "
+                    "sweep bounds use its travel."
+                )
         centres, radii, link_of = [np.zeros((0, 3))], [np.zeros(0)], []
         for i, link_shapes in enumerate(shapes):
             for sh in link_shapes:
@@ -356,6 +324,7 @@ class Robot:
             joint_of=joint_of,
             link_names=tuple(kin.pop("link_names")),
             joint_names=tuple(kin.pop("joint_names")),
+            joint_types=types,
             name=kin.pop("name"),
             sphere_link=tuple(link_of),
             sphere_moving=tuple(moving[i] for i in link_of),
@@ -378,7 +347,7 @@ class Robot:
         """World frames of every link.
 
         Args:
-          q: (dof,) joint angles, rad.
+          q: (dof,) joint values, rad (m for prismatic joints).
 
         Returns:
           (L, 4, 4) link frames in kinematic order; the last is the flange / tool frame.
@@ -397,7 +366,7 @@ class Robot:
         mixes two columns (4 products) instead of a 3x3 product."""
         dtype = jnp.result_type(q, self.local)
         local = self.local.astype(dtype)
-        Rs, ps = [], []
+        Rs, ps, prismatic = [], [], self.prismatic
         for i, (p, j) in enumerate(zip(self.parents, self.joint_of)):
             if p < 0:
                 Rp, pp = self.base[:3, :3].astype(dtype), self.base[:3, 3].astype(dtype)
@@ -405,7 +374,13 @@ class Robot:
                 Rp, pp = Rs[p], ps[p]
             pos = pp + _rot(Rp, local[i, :3, 3])
             R = Rp if self.local_identity[i] else _rotm(Rp, local[i, :3, :3])
-            if j >= 0:
+            if j >= 0 and prismatic[j]:
+                code = self.axis_code[i]  # translate along the axis, in the link frame
+                if code >= 0:
+                    pos = pos + R[:, code % 3] * (q[j] * (1.0 if code < 3 else -1.0))
+                else:
+                    pos = pos + _rot(R, self.axis[i].astype(dtype) * q[j])
+            elif j >= 0:
                 code = self.axis_code[i]
                 if code >= 0:
                     c, sn = jnp.cos(q[j]), jnp.sin(q[j]) * (1.0 if code < 3 else -1.0)
@@ -561,79 +536,6 @@ def _mj_shapes(m, b: int) -> list[Shape]:
     return out
 
 
-def _rpy(r, p, y):
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
-
-
-def _resolve_mesh(filename: str, urdf: Path, package_dirs) -> Path:
-    rel = filename
-    if filename.startswith("package://"):
-        pkg, _, rel = filename[len("package://") :].partition("/")
-        if pkg in package_dirs:
-            return Path(package_dirs[pkg]) / rel
-    elif filename.startswith("file://"):
-        return Path(filename[len("file://") :])
-    for folder in [urdf.parent, *urdf.parent.parents]:
-        if (folder / rel).is_file():
-            return folder / rel
-    raise ValueError(
-        f"collision mesh {filename!r} not found near {urdf}; pass package_dirs={{name: folder}}."
-    )
-
-
-def _urdf_collisions(text: str, urdf: Path, package_dirs) -> dict[str, list[Shape]]:
-    """Collision shapes per link name from the URDF XML (meshes read with trimesh)."""
-    import xml.etree.ElementTree as ET
-
-    out: dict[str, list[Shape]] = {}
-    for link in ET.fromstring(text).iter("link"):
-        for k, col in enumerate(link.iter("collision")):
-            T = np.eye(4)
-            org = col.find("origin")
-            if org is not None:
-                T[:3, 3] = [float(x) for x in org.get("xyz", "0 0 0").split()]
-                T[:3, :3] = _rpy(*[float(x) for x in org.get("rpy", "0 0 0").split()])
-            geo = col.find("geometry")
-            g = geo[0] if geo is not None and len(geo) else None
-            gname = f"{link.get('name')}/collision{k}"
-            if g is None:
-                continue
-            if g.tag == "box":
-                size = tuple(0.5 * float(x) for x in g.get("size").split())
-                shape = Shape("box", size, T, name=gname)
-            elif g.tag == "cylinder":
-                shape = Shape(
-                    "cylinder",
-                    (float(g.get("radius")), 0.5 * float(g.get("length"))),
-                    T,
-                    name=gname,
-                )
-            elif g.tag == "sphere":
-                shape = Shape("sphere", (float(g.get("radius")),), T, name=gname)
-            elif g.tag == "mesh":
-                import trimesh
-
-                file = _resolve_mesh(g.get("filename"), urdf, package_dirs)
-                mesh = trimesh.load(str(file), force="mesh")
-                scale = np.array([float(x) for x in g.get("scale", "1 1 1").split()])
-                shape = Shape(
-                    "mesh",
-                    (0.0,),
-                    T,
-                    np.asarray(mesh.vertices) * scale,
-                    np.asarray(mesh.faces),
-                    gname,
-                )
-            else:
-                raise ValueError(f"unsupported URDF collision geometry <{g.tag}> in {gname}.")
-            out.setdefault(link.get("name"), []).append(shape)
-    return out
-
-
 def _self_pairs(robot: Robot) -> tuple[tuple[int, int], ...]:
     """Sphere pairs for self-collision: links at least three joints apart in the tree that do
     not already touch at q = 0 (MoveIt's "adjacent" and "default" exclusions). Links two joints
@@ -684,5 +586,14 @@ def iiwa14(base=None) -> Robot:
 
 
 def fetch_arm(base=None) -> Robot:
-    """The bundled Fetch 7-DOF arm with the torso lift held at 0 (our MJCF, DESIGN.md 6)."""
+    """The bundled Fetch 7-DOF arm with the torso lift held at 0 (our MJCF, DESIGN.md 6).
+
+    Velocity and acceleration limits are MoveIt's planning limits
+    (``fetch_moveit_config/config/joint_limits.yaml``): velocity 1.256, 1.0, 1.57, 1.5,
+    1.57, 2.26, 2.26 rad/s and acceleration 1.5, 1.0, 1.5, 1.5, 1.5, 2.5, 2.5 rad/s^2 for
+    shoulder pan, shoulder lift, upper-arm roll, elbow flex, forearm roll, wrist flex and
+    wrist roll. The planner keeps within ``v_limits``, so it uses the planning set rather
+    than the URDF's hard velocity limits (1.256, 1.454, 1.571, 1.521, 1.571, 2.268, 2.268),
+    which are at or above them.
+    """
     return Robot.from_mjcf(_bundled("fetch_arm.xml"), base)

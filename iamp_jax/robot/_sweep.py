@@ -28,6 +28,14 @@ relative to j's axis, by at most ``sum_k |dq_k| L_sk``. Hence
 
 with ``d_sj(q)`` the exact distance at q (from FK). The test compares it with dense
 sampling of the segment.
+
+**Prismatic joints.** A prismatic joint j translates its subtree along its unit axis, so
+it moves every centre below it by exactly ``|dq_j|``: its column of ``L`` is 1 (m per m)
+for the spheres it moves and its term in the sum is ``|dq_j|``, whatever the other joints
+do. As a link k on the path from a revolute joint to a sphere, it lengthens the step by
+its largest travel: ``step_k = ||t_k|| + max(|lower_k|, |upper_k|)``. And it shifts the
+centre relative to an earlier revolute axis by at most ``|dq_k| L_sk = |dq_k|``, which the
+drift term above already counts.
 """
 
 from __future__ import annotations
@@ -71,15 +79,24 @@ def after_matrix(robot) -> np.ndarray:
 
 def lever_arms(robot) -> jnp.ndarray:
     """(S, dof) ``L_sj``: a configuration-independent bound on the distance from sphere s's
-    centre to joint j's axis (0 when joint j does not move sphere s), m.
+    centre to joint j's axis (0 when joint j does not move sphere s), m. For a prismatic
+    joint j the entry is 1 (the centre moves by ``|dq_j|``, m per m).
 
-    Computed from the robot's (traced) link transforms, anchors and sphere offsets.
+    Computed from the robot's (traced) link transforms, anchors, prismatic travel and
+    sphere offsets.
     """
     dtype = robot.local.dtype
     t_norm = jnp.linalg.norm(robot.local[:, :3, 3], axis=-1)  # (L,)
     a_norm = jnp.linalg.norm(robot.anchor, axis=-1)  # (L,)
-    has_joint = jnp.asarray([j >= 0 for j in robot.joint_of], dtype)
-    step = t_norm + 2.0 * a_norm * has_joint  # (L,) bound on ||p_k - p_parent(k)||
+    prismatic = robot.prismatic
+    travel = jnp.max(jnp.abs(robot.q_limits), axis=1)  # (dof,) largest prismatic offset
+    extra = [
+        jnp.zeros((), dtype)
+        if j < 0
+        else (travel[j].astype(dtype) if prismatic[j] else 2.0 * a_norm[i])
+        for i, j in enumerate(robot.joint_of)
+    ]
+    step = t_norm + jnp.stack(extra)  # (L,) bound on ||p_k - p_parent(k)||
     c_norm = jnp.linalg.norm(robot.sphere_local, axis=-1)  # (S,)
     drive = _driven_link(robot)
     cols = []
@@ -89,6 +106,9 @@ def lever_arms(robot) -> jnp.ndarray:
             up = _ancestors(robot, link)
             if drive[j] not in up:
                 rows.append(jnp.zeros((), dtype))
+                continue
+            if prismatic[j]:
+                rows.append(jnp.ones((), dtype))
                 continue
             path = up[: up.index(drive[j])]  # links below i on the way to the sphere's link
             total = c_norm[s] + a_norm[drive[j]]
@@ -120,7 +140,7 @@ def sweep_bound(robot, centres, axes, points, dq, levers=None):
       robot: the arm.
       centres: (S, 3) sphere centres at q, m.
       axes, points: (dof, 3) joint axes and anchor points at q (``joint_axes``).
-      dq: (dof,) half-extent of the segment, rad.
+      dq: (dof,) half-extent of the segment, rad (m for prismatic joints).
       levers: optional (S, dof) ``lever_arms(robot)`` (computed when None).
     """
     L = lever_arms(robot) if levers is None else levers
@@ -132,4 +152,5 @@ def sweep_bound(robot, centres, axes, points, dq, levers=None):
     after = jnp.asarray(after_matrix(robot), L.dtype)  # (dof, dof)
     drift = (L * adq[None]) @ after.T  # (S, dof): sum_k after[j, k] |dq_k| L_sk
     arm = jnp.minimum(L, d + drift)
+    arm = jnp.where(jnp.asarray(robot.prismatic)[None], L, arm)  # prismatic: |dq_j| x 1
     return jnp.sum(adq[None] * arm * (L > 0), axis=1)

@@ -2,12 +2,18 @@
      the published kinematics (DESIGN.md 6): torso at (-0.086875, 0, 0.37743) from
      base_link; shoulder_pan at (0.119525, 0, 0.34858) on the torso; the next joints along
      x by 0.117 (z +0.06), 0.219, 0.133, 0.197, 0.1245, 0.1385; gripper at 0.16645.
-     Axes z, y, x, y, x, y, x. Capsule collision geometry. -->
+     Axes z, y, x, y, x, y, x. Capsule collision geometry.
+     Velocity and acceleration limits, in joint order shoulder_pan, shoulder_lift,
+     upperarm_roll, elbow_flex, forearm_roll, wrist_flex, wrist_roll, are the MoveIt planning
+     limits of fetch_moveit_config/config/joint_limits.yaml (ZebraDevs/fetch_ros; DESIGN.md 6):
+     velocity 1.256 1.0 1.57 1.5 1.57 2.26 2.26 rad/s, acceleration 1.5 1.0 1.5 1.5 1.5 2.5
+     2.5 rad/s^2. The URDF's hard velocity limits (1.256 1.454 1.571 1.521 1.571 2.268 2.268)
+     are at or above them. -->
 <mujoco model="fetch_arm">
   <compiler angle="radian" autolimits="true"/>
   <custom>
-    <numeric name="velocity_limits" data="1.256 1.454 1.571 1.521 1.571 2.268 2.268"/>
-    <numeric name="acceleration_limits" data="6.0 6.0 6.0 6.0 6.0 6.0 6.0"/>
+    <numeric name="velocity_limits" data="1.256 1.0 1.57 1.5 1.57 2.26 2.26"/>
+    <numeric name="acceleration_limits" data="1.5 1.0 1.5 1.5 1.5 2.5 2.5"/>
   </custom>
   <default>
     <geom type="capsule" rgba="0.8 0.8 0.85 1" contype="1" conaffinity="1"/>

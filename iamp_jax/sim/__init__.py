@@ -1,0 +1,72 @@
+"""Closed-loop simulation: the MuJoCo scene, the simulated person, the replanning loop and
+the named scenarios of the paper's Tables I and II (paper V, VII)."""
+
+from ._loop import Episode as Episode
+from ._loop import LoopConfig as LoopConfig
+from ._loop import run_episode as run_episode
+from ._loop import warm_up as warm_up
+from ._person import BEHAVIOURS as BEHAVIOURS
+from ._person import KinectSensor as KinectSensor
+from ._person import SimulatedPerson as SimulatedPerson
+from ._render import OffscreenUnavailable as OffscreenUnavailable
+from ._render import SceneRenderer as SceneRenderer
+from ._render import check_offscreen as check_offscreen
+from ._render import offscreen_backend as offscreen_backend
+from ._render import write_gif as write_gif
+from ._reproduce import ReproduceConfig as ReproduceConfig
+from ._reproduce import format_table as format_table
+from ._reproduce import reproduce as reproduce
+from ._reproduce import run_scenario as run_scenario
+from ._reproduce import train_policy as train_policy
+from ._reproduce import train_predictor as train_predictor
+from ._scenarios import SCENARIOS as SCENARIOS
+from ._scenarios import TABLE1 as TABLE1
+from ._scenarios import TABLE2 as TABLE2
+from ._scenarios import Scenario as Scenario
+from ._scenarios import scenario as scenario
+from ._scene import FETCH_BASE as FETCH_BASE
+from ._scene import Contacts as Contacts
+from ._scene import Distance as Distance
+from ._scene import Scene as Scene
+from ._scene import Table as Table
+from ._track import Track as Track
+from ._workspace import ROBOTS as ROBOTS
+from ._workspace import Workspace as Workspace
+from ._workspace import build_scene as build_scene
+from ._workspace import workspace as workspace
+
+__all__: list[str] = [
+    "workspace",
+    "Workspace",
+    "build_scene",
+    "ROBOTS",
+    "SimulatedPerson",
+    "KinectSensor",
+    "BEHAVIOURS",
+    "LoopConfig",
+    "Episode",
+    "run_episode",
+    "warm_up",
+    "Track",
+    "Scenario",
+    "TABLE1",
+    "TABLE2",
+    "SCENARIOS",
+    "scenario",
+    "ReproduceConfig",
+    "reproduce",
+    "run_scenario",
+    "train_predictor",
+    "train_policy",
+    "format_table",
+    "Scene",
+    "Table",
+    "Contacts",
+    "Distance",
+    "FETCH_BASE",
+    "SceneRenderer",
+    "write_gif",
+    "offscreen_backend",
+    "check_offscreen",
+    "OffscreenUnavailable",
+]

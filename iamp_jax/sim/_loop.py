@@ -1,0 +1,622 @@
+"""The closed loop: sense -> predict -> plan -> execute, with the task planner on top.
+
+One episode (paper V, VII; DESIGN.md 5.12) runs in steps of ``step_s`` (0.5 s). At the
+start of step k (time t):
+
+1. **Sense.** The Kinect frames up to t (15 Hz, noise and dropouts) are in the buffer.
+2. **Predict.** ``IntentionPredictor.predict`` on the last n_p frames, with the person's
+   progress state (which objects they have taken: the scene knows it), gives a
+   ``HumanPrediction``; ``planner.human_spheres`` turns it into sphere Gaussians at the
+   plan's waypoint times, measured from the time of the last sensed frame, so the
+   prediction's age and the planning latency are part of the time offset. The
+   "no prediction" arm uses only the current sensed pose, held still with ``hold_sigma``.
+   When a joint was untracked for the whole window, the last seen pose is held with
+   ``hold_sigma + 1 m/s x age`` (a documented conservative fallback).
+3. **Plan** (``iamp.plan``) the robot's move from the state it will have at t + step_s
+   (position and velocity on the committed track) to the move's goal, warm-started from
+   the committed track; the waypoints span [t + step_s, end], ``end`` the move's
+   nominal finish (min-jerk at half the velocity and acceleration limits, at least
+   ``min_move_s``). If no start is feasible, ``planner.hold_if_infeasible`` brakes, the
+   step counts as delay, and the move ends later.
+4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the linear
+   interpolation ``verify`` certifies) while MuJoCo gives the ground truth at
+   ``physics_dt``: robot-human contacts and the minimum robot-human distance, between
+   replanning steps too. The person advances with the scene and reacts to deliveries.
+
+When the robot is idle the task planner picks the next ``Fetch_i`` (pick above the
+object, grasp, place above its target, release); each fetch's measured delay is returned
+so that Q-learning can learn from it. Nothing compiles inside the loop: the predictor's
+online paths, the planner and its checks are compiled first (``warm_up``), and the result
+counts the backend compiles during the episode (``metrics["compiles"]``) to prove it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import metrics, planner
+from ..human import KINECT_UPPER_10, synthetic
+from ..predict import constant_velocity
+from ..task import TaskOrder
+from ._person import KinectSensor, SimulatedPerson
+from ._track import Track
+from ._workspace import Workspace
+
+__all__ = ["LoopConfig", "Episode", "run_episode", "warm_up"]
+
+_plan = jax.jit(planner.plan, static_argnames="config")
+_fallback = planner.hold_if_infeasible
+_verify = jax.jit(planner.verify, static_argnames="config")
+_line = jax.jit(planner.initial_trajectories, static_argnames="config")
+
+
+@jax.jit
+def _flanges(robot, q):
+    return jax.vmap(robot.flange)(q)[:, :3, 3]
+
+
+class _Compiles:
+    """Counts XLA backend compiles while active (the no-compile-in-the-loop check)."""
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __init__(self):
+        self.count = 0
+
+    def _on(self, name, *_a, **_k):
+        if name == self.EVENT:
+            self.count += 1
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self._on)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._on)
+
+
+def _spheres_fn(skeleton):
+    @jax.jit
+    def fn(pred, times, current):
+        return planner.human_spheres(pred, skeleton, times, current=current)
+
+    return fn
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Static settings of an episode."""
+
+    step_s: float = 0.5
+    """Replanning period (the paper's 0.5 s), s."""
+    physics_dt: float = 0.01
+    """MuJoCo ground-truth rate, s."""
+    smooth_dt: float = 0.05
+    """Sampling of the executed trajectory for eq. 12 (the authors' waypoint spacing), s."""
+    delta: float = 0.95
+    """Confidence level: the plan's collision bound stays <= 1 - delta."""
+    prediction: bool = True
+    """False: the "no prediction" baseline (the current sensed pose only)."""
+    planner: planner.PlannerConfig = field(
+        default_factory=lambda: planner.PlannerConfig(
+            n_waypoints=16, n_starts=8, n_iters=40, window=(0, 9), risk="pair", learning_rate=0.02
+        )
+    )
+    """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
+    (``_grid``). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
+    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound."""
+    window_s: float = 0.75
+    """Time the dynamic window covers from the plan's start: the step it will execute
+    plus the iiwa's braking time (about 0.2 s) and a margin, s."""
+    hold_sigma: float = 0.03
+    """Standard deviation of the held current pose (no-prediction arm, fallback), m."""
+    grasp_s: float = 0.5
+    """Dwell at pick and at place, s."""
+    min_move_s: float = 1.0
+    """Shortest move, s."""
+    max_time_s: float = 120.0
+    """Give up after this much simulated time, s."""
+    objects: str = "layout"
+    """Object positions given to the predictor: "layout" (the arrangement it was trained
+    on) or "current" (where the objects are now: at the pickups until delivered)."""
+
+    def __post_init__(self):
+        if self.step_s <= 0 or self.physics_dt <= 0 or self.physics_dt > self.step_s:
+            raise ValueError("need 0 < physics_dt <= step_s.")
+        if not 0 < self.delta < 1:
+            raise ValueError(f"delta must lie in (0, 1), got {self.delta}.")
+        if self.objects not in ("layout", "current"):
+            raise ValueError(f"objects must be 'layout' or 'current', got {self.objects!r}.")
+
+
+@dataclass
+class Episode:
+    """What one closed-loop episode measured (times in s, distances in m)."""
+
+    metrics: dict
+    """Scalar metrics (see ``run_episode``)."""
+    times: np.ndarray
+    """(N,) executed-trajectory sample times at ``smooth_dt``."""
+    q: np.ndarray
+    """(N, dof) executed joint angles."""
+    steps: list = field(default_factory=list)
+    """Per replanning step: time, status, bound, planning and prediction ms, hand
+    prediction (mean and sd of the moving hand over the horizon) and the truth."""
+    fetches: list = field(default_factory=list)
+    """Per robot fetch: progress state before, object id, delay, progress state after."""
+    contact_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Physics times with at least one robot-human contact."""
+    min_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(M,) robot-human distance at each physics step."""
+
+
+def _nominal(ws: Workspace, q0, q1, floor):
+    dq = np.abs(np.asarray(q1) - np.asarray(q0))
+    v = 0.5 * np.asarray(ws.robot.v_limits)
+    a = 0.5 * np.asarray(ws.robot.a_limits)
+    return float(max(floor, np.max(1.875 * dq / v), np.max(np.sqrt(5.77 * dq / a))))
+
+
+def _grid(duration: float, pcfg, horizon: float) -> np.ndarray:
+    """(T,) waypoint times from 0 to ``duration``: the dynamic window's W waypoints spread
+    evenly over the first ``horizon`` seconds (where the prediction is fresh and the next
+    step executes, DESIGN.md 5.12), the rest evenly over the remainder. A move too short
+    for a tail at least as sparse as the head gets an even grid."""
+    T = pcfg.n_waypoints
+    a, W = pcfg.window or (0, T)
+    if a != 0 or W >= T:
+        return np.linspace(0.0, duration, T)
+    step = horizon / (W - 1)
+    if duration < horizon + (T - W) * step:  # the tail would be denser than the head
+        return np.linspace(0.0, duration, T)
+    head = np.linspace(0.0, horizon, W)
+    tail = np.linspace(horizon, duration, T - W + 1)[1:]
+    return np.concatenate([head, tail])
+
+
+def _fill(obs, valid):
+    """Forward-fill (then back-fill) untracked joints of a window (n, J, 3)."""
+    out = np.array(obs, np.float64)
+    n, J, _ = out.shape
+    for j in range(J):
+        ok = np.flatnonzero(valid[:, j])
+        if ok.size == 0:
+            return None
+        idx = np.maximum.accumulate(np.where(valid[:, j], np.arange(n), -1))
+        idx = np.where(idx < 0, ok[0], idx)
+        out[:, j] = out[idx, j]
+    return out
+
+
+def run_episode(
+    ws: Workspace,
+    predictor,
+    order: TaskOrder,
+    *,
+    subject: dict,
+    scene=None,
+    choose=None,
+    behaviour: str = "normal",
+    config: LoopConfig | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> Episode:
+    """Run one episode of the table task in closed loop.
+
+    Args:
+      ws: the workspace (robot, pickups, targets, poses).
+      predictor: a fitted ``IntentionPredictor`` on ``ws.task``'s actions (used for the
+        prediction arm; the no-prediction arm uses it only for the MHD figure).
+      order: the person's partial-order task.
+      subject: the simulated person (``synthetic.draw_subject`` with an unseen seed).
+      scene: an ``iamp_jax.sim.Scene`` for the ground truth (None: no contact checks).
+      choose: ``choose(progress_state, options) -> object id`` (the task policy; progress
+        state = human counts then robot counts, as ``task.TaskModel``); default: the
+        lowest id not yet fetched.
+      behaviour: the person's behaviour ("normal", "blocking", "waving").
+      config: ``LoopConfig``.
+      seed: seeds the person's motion and the sensor.
+      progress: show a progress bar over simulated time.
+
+    Returns:
+      ``Episode`` whose ``metrics`` hold: ``smoothness`` (eq. 12 on the executed
+      trajectory at ``smooth_dt``), ``mhd_cm`` (moving hand, 1 s, mixture mean vs truth)
+      beside ``mhd_hold_cm`` and ``mhd_cv_cm``, ``predict_ms_p50/p99``,
+      ``plan_ms_p50/p99``, ``completion_s``, ``delay_s``, ``human_wait_s``,
+      ``contacts`` (contact events), ``contact_s`` (duration), ``contact_step_fraction``,
+      ``min_distance_m``, ``ok_fraction`` (planning steps with status ok),
+      ``unsafe_brakes`` (steps where even braking failed the check), ``escapes`` (of those,
+      steps that took the least risky plan instead), ``compiles`` (during the episode),
+      ``realtime_factor`` (simulated / wall seconds), ``finished``.
+    """
+    cfg = config or LoopConfig()
+    task = ws.task
+    person = SimulatedPerson(task, subject, order, behaviour=behaviour, seed=seed)
+    sensor = KinectSensor(task, subject, seed=seed)
+    n_p = predictor.config_.features.n_p
+    n_f = predictor.config_.features.n_f
+    fps = float(task.fps)
+    spheres = _spheres_fn(KINECT_UPPER_10)
+    warm_up(ws, predictor, cfg, spheres)
+
+    with _Compiles() as compiles:
+        return _run(
+            ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, fps, compiles,
+            progress,
+        )  # fmt: skip
+
+
+def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, fps, compiles,
+         progress):  # fmt: skip
+    """The episode's body (``run_episode`` documents it)."""
+    from tqdm.auto import tqdm
+
+    pcfg, task = cfg.planner, ws.task
+    ids = list(task.ids)
+    A = len(ids)
+    ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
+    dt = cfg.step_s
+
+    wall0 = time.perf_counter()
+    robot = ws.robot
+    track = Track(ws.q_home, 0.0)
+    obs_buf, valid_buf = [], []
+    delivered: set[int] = set()
+    fetched: list[int] = []
+    attached = None
+    events: list[tuple[float, str, int]] = []
+    phase, queue = None, []
+    steps, fetches = [], []
+    delay = 0.0
+    contact_t, dist_t = [], []
+    plan_ms, pred_ms = [], []
+    ok_steps = plan_steps = unsafe = escapes = 0
+    objects_layout = np.asarray(ws.targets, np.float32)
+    bin_pos = {a: np.array([task.person_x + 0.05, (-0.45 if ws.targets[i][1] < 0 else 0.45), 0.0])
+               for i, a in enumerate(ids)}  # fmt: skip
+    fetch_rec = None
+    bar = tqdm(total=int(cfg.max_time_s), unit="sim s", disable=not progress, leave=False)
+    t = 0.0
+    k_sensed = -1
+
+    def progress_state(at):
+        human = person.progress(at)
+        robot_counts = np.array([1 if a in fetched else 0 for a in ids])
+        return tuple(int(x) for x in np.concatenate([human, robot_counts]))
+
+    def object_positions(at, q_at=None):
+        pos = np.asarray(ws.pickups, np.float64).copy()
+        held = person.held_objects(at)
+        taken = person.taken(at)
+        for i, a in enumerate(ids):
+            if a in taken:
+                pos[i] = bin_pos[a]
+            elif a in held:
+                pos[i] = held[a]
+            elif a in delivered:
+                pos[i] = ws.targets[i]
+        return pos
+
+    while t < cfg.max_time_s:
+        t_next = t + dt
+        # ---- decide what the robot does from t_next on ------------------------------
+        while True:
+            if phase is None:
+                if queue:
+                    phase = queue.pop(0)
+                    if phase["kind"] == "move":
+                        phase["end"] = t_next + _nominal(
+                            ws, track(t_next), phase["goal"], cfg.min_move_s
+                        )
+                        phase["planned"] = False
+                    continue
+                options = [a for a in ids if a not in fetched and a not in (fetch_rec or {})]
+                if fetch_rec is not None:
+                    fetch_rec["after"] = progress_state(t_next)
+                    fetches.append(fetch_rec)
+                    fetch_rec = None
+                if options:
+                    p = progress_state(t_next)
+                    a = min(options) if choose is None else int(choose(p, options))
+                    if a not in options:
+                        raise ValueError(f"the task policy chose {a}, not one of {options}.")
+                    i = ids.index(a)
+                    fetch_rec = dict(state=p, action=a, delay=0.0, start=t_next)
+                    queue = [
+                        dict(kind="move", goal=ws.q_pick[i], obj=a, what="pick"),
+                        dict(kind="dwell", s=cfg.grasp_s, obj=a, what="grasp"),
+                        dict(kind="move", goal=ws.q_place[i], obj=a, what="place"),
+                        dict(kind="dwell", s=cfg.grasp_s, obj=a, what="release"),
+                    ]
+                    continue
+                if np.max(np.abs(track(t_next) - ws.q_home)) > 1e-3:
+                    queue = [dict(kind="move", goal=ws.q_home, obj=None, what="home")]
+                    continue
+                break
+            if phase["kind"] == "move":
+                if phase["planned"] and phase["end"] <= t_next + 1e-9:
+                    nxt = queue[0] if queue else None
+                    if nxt is not None and nxt["kind"] == "dwell":
+                        queue.pop(0)
+                        nxt["until"] = phase["end"] + nxt["s"]
+                        events.append((phase["end"], nxt["what"], nxt["obj"]))
+                        phase = nxt
+                    else:
+                        phase = None
+                    continue
+                break
+            if phase["kind"] == "dwell":
+                if phase["until"] <= t_next + 1e-9:
+                    if phase["what"] == "release":
+                        fetched.append(phase["obj"])
+                    phase = None
+                    continue
+                break
+        # ---- sense, predict and plan the move ------------------------------------------
+        step = dict(t=t, status=None, what=None if phase is None else phase.get("what"))
+        if phase is not None and phase["kind"] == "move" and k_sensed >= 0:
+            q1 = track(t_next)
+            qd1 = track.velocity(t_next) if phase["planned"] else np.zeros_like(q1)
+            remaining = phase["end"] - t_next
+            if not phase["planned"] or remaining >= 2 * dt:
+                at_rest = not np.any(np.abs(qd1) > 1e-6)
+                floor = cfg.min_move_s if at_rest else 2 * dt
+                end = max(phase["end"], t_next + _nominal(ws, q1, phase["goal"], floor))
+                phase["end"] = end
+                times = t_next + _grid(end - t_next, pcfg, cfg.window_s)
+                t_obs = k_sensed / fps
+                hs, ms, hand = _human(
+                    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person,
+                    k_sensed, objects_layout if cfg.objects == "layout" else
+                    np.asarray(object_positions(t), np.float32), spheres, times - t_obs,
+                    ja, jb, u, radii,
+                )  # fmt: skip
+                pred_ms.append(ms)
+                warm = track(times) if phase["planned"] else None
+                prob = planner.PlanningProblem.create(
+                    robot, q1, phase["goal"], times=times - t_next, qd_start=qd1,
+                    boxes=ws.boxes, human=hs, delta=cfg.delta, seed=len(steps), warm=warm,
+                )  # fmt: skip
+                t0 = time.perf_counter()
+                res = jax.block_until_ready(_plan(prob, config=pcfg))
+                plan_ms.append(1e3 * (time.perf_counter() - t0))
+                plan_steps += 1
+                fb = _fallback(res, prob, dt, pcfg)
+                traj = np.asarray(fb.trajectory, np.float64)
+                traj[0] = q1
+                kept = None
+                why = None
+                if not res.ok:
+                    chk = _verify(res.trajectory, prob, pcfg)
+                    why = dict(limits=bool(chk.limits_ok), bound=float(chk.max_bound),
+                               clearance=float(chk.clearance))  # fmt: skip
+                    # the committed motion or the plain min-jerk line, checked against the
+                    # new prediction, may still do
+                    line = np.asarray(_line(prob, pcfg)[0], np.float64)
+                    for cand in ([] if warm is None else [warm]) + [line]:
+                        if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible):
+                            kept = cand
+                            break
+                if res.ok or kept is not None:
+                    ok_steps += 1
+                    track.commit(times, traj if res.ok else kept)
+                else:
+                    delay += dt
+                    if fetch_rec is not None:
+                        fetch_rec["delay"] += dt
+                    unsafe += int(not bool(fb.safe))
+                    escape = (
+                        not bool(fb.safe)
+                        and why["limits"]
+                        and float(chk.clearance) >= 0
+                        and float(chk.self_clearance) >= 0
+                        and why["bound"] < float(fb.check.max_bound)
+                    )
+                    if escape:  # braking breaks the bound too: take the least risky motion
+                        escapes += 1
+                        traj = np.asarray(res.trajectory, np.float64)
+                        traj[0] = q1
+                    track.commit(times, traj)
+                    phase["end"] = end + dt
+                phase["planned"] = True
+                step.update(
+                    status=int(res.status), bound=float(res.max_bound), plan_ms=plan_ms[-1],
+                    predict_ms=ms, hand=hand, braking=not res.ok and kept is None,
+                    kept=kept is not None,
+                    why=why,
+                )  # fmt: skip
+        steps.append(step)
+        # ---- execute [t, t_next] with MuJoCo ground truth ------------------------------
+        phys = t + cfg.physics_dt * (np.arange(int(round(dt / cfg.physics_dt))) + 1)
+        qs = track(phys)
+        flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))
+        delivering = phase is not None and phase.get("what") == "place"
+        for n, tau in enumerate(phys):
+            for ev in [e for e in events if e[0] <= tau + 1e-9]:
+                events.remove(ev)
+                if ev[1] == "grasp":
+                    attached = ev[2]
+                elif ev[1] == "release":
+                    attached = None
+                    delivered.add(ev[2])
+            person.advance(tau, delivered, robot_delivering=delivering)
+            while (k_sensed + 1) / fps <= tau + 1e-9:
+                k_sensed += 1
+                o, v = sensor.sense(person.frame_pose(k_sensed))
+                obs_buf.append(o)
+                valid_buf.append(v)
+            if scene is not None:
+                pos = object_positions(tau)
+                if attached is not None:
+                    pos[ids.index(attached)] = flanges[n] - np.array([0, 0, ws.approach - 0.025])
+                scene.set_robot(qs[n])
+                scene.set_human(person.pose(tau))
+                scene.set_objects(pos)
+                scene.forward()
+                c = scene.contacts()
+                if c.n_human > 0:
+                    contact_t.append(tau)
+                dist_t.append(float(scene.min_distance().distance))
+        t = t_next
+        bar.update(dt)
+        done = person.completion_time()
+        robot_idle = phase is None and not queue and len(fetched) == A
+        if done is not None and t >= done and robot_idle:
+            break
+    bar.close()
+    wall = time.perf_counter() - wall0
+    n_compiles = compiles.count  # the metrics below compile their own small ops
+    sample_t = np.arange(0.0, t + 1e-9, cfg.smooth_dt)
+    q_exec = track(sample_t)
+    contact_t = np.asarray(contact_t)
+    dist_t = np.asarray(dist_t)
+    n_events = int(np.sum(np.diff(contact_t) > 1.5 * cfg.physics_dt) + 1) if contact_t.size else 0
+    contact_steps = len({int(x // dt) for x in contact_t})
+    hands = [_score_hand(person, s["hand"], n_f) for s in steps if s.get("hand") is not None]
+    hands = [h for h in hands if h is not None]
+
+    def mhd(key):
+        vals = [h[key] for h in hands if h.get(key) is not None]
+        return 100 * float(np.mean(vals)) if vals else float("nan")
+
+    pct = lambda x, q: float(np.percentile(x, q)) if len(x) else float("nan")  # noqa: E731
+    m = dict(
+        smoothness=float(metrics.smoothness(q_exec, cfg.smooth_dt)),
+        mhd_cm=mhd("mhd"),
+        mhd_hold_cm=mhd("mhd_hold"),
+        mhd_cv_cm=mhd("mhd_cv"),
+        predict_ms_p50=pct(pred_ms[1:], 50),
+        predict_ms_p99=pct(pred_ms[1:], 99),
+        plan_ms_p50=pct(plan_ms[1:], 50),
+        plan_ms_p99=pct(plan_ms[1:], 99),
+        completion_s=float(t),
+        human_done_s=float(person.completion_time() or float("nan")),
+        delay_s=float(delay),
+        human_wait_s=float(person.waiting_s),
+        contacts=n_events,
+        contact_s=float(contact_t.size * cfg.physics_dt),
+        contact_step_fraction=contact_steps / max(len(steps), 1),
+        min_distance_m=float(dist_t.min()) if dist_t.size else float("nan"),
+        ok_fraction=ok_steps / max(plan_steps, 1),
+        plan_steps=plan_steps,
+        unsafe_brakes=unsafe,
+        escapes=escapes,
+        compiles=int(n_compiles),
+        realtime_factor=float(t / wall) if wall > 0 else float("nan"),
+        finished=bool(person.completion_time() is not None and len(fetched) == A),
+        fetch_order=[int(f["action"]) for f in fetches],
+        person_order=[int(a) for a in person.done_actions],
+    )
+    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches)
+    ep.contact_times, ep.min_distance = contact_t, dist_t
+    return ep
+
+
+def _human(
+    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects, spheres,
+    rel_times, ja, jb, u, radii,
+):  # fmt: skip
+    """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record."""
+    t0 = time.perf_counter()
+    lo = max(0, k_obs - n_p + 1)
+    obs = np.asarray(obs_buf[lo : k_obs + 1])
+    valid = np.asarray(valid_buf[lo : k_obs + 1])
+    if len(obs) < n_p:  # pad the start of the episode with its first frame
+        pad = n_p - len(obs)
+        obs = np.concatenate([np.repeat(obs[:1], pad, 0), obs])
+        valid = np.concatenate([np.repeat(valid[:1], pad, 0), valid])
+    filled = _fill(obs, valid)
+    T = len(rel_times)
+    record = None
+    if filled is None:  # a joint untracked over the whole window: hold the last seen pose
+        seen = np.asarray(valid_buf).any(0)
+        last = _fill(np.asarray(obs_buf), np.asarray(valid_buf)) if seen.all() else None
+        pose = last[-1] if last is not None else person.frame_pose(0)
+        age = n_p / fps
+        hs = _held(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
+        return hs, 1e3 * (time.perf_counter() - t0), None
+    progress = person.progress(k_obs / fps)
+    pred = predictor.predict(obs, progress, valid=valid, objects=objects)
+    if cfg.prediction:
+        hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
+    else:
+        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
+    hs = jax.block_until_ready(hs)
+    ms = 1e3 * (time.perf_counter() - t0)
+    mean = np.asarray(pred.mixture_mean())
+    cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
+    record = dict(k=int(k_obs), mean=mean, cv=cv, hold=filled[-1])
+    return hs, ms, record
+
+
+def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float:
+    """Compile everything a step runs (both arms), so that no step compiles.
+
+    Runs the predictor's online path for every progress state, the planner, its fallback,
+    ``verify`` and the straight line for both kinds of human obstacle (the prediction's
+    mixture and the held pose), and the flange positions. Returns the seconds it took.
+    """
+    t0 = time.perf_counter()
+    spheres = spheres or _spheres_fn(KINECT_UPPER_10)
+    predictor.warm_up()
+    pcfg, dt = config.planner, config.step_s
+    n_p, n_f, fps = predictor.config_.features.n_p, predictor.config_.features.n_f, predictor.fps_
+    J = KINECT_UPPER_10.n_joints
+    obs = np.asarray(synthetic_pose(ws), np.float64)[None].repeat(n_p, 0)
+    valid = np.ones((n_p, J), bool)
+    rel = _grid(2.0, pcfg, config.window_s) + dt
+    ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
+    A = len(ws.task.ids)
+    pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
+    held = _held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))
+    mixed = spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor)
+    np.asarray(pred.mixture_mean())
+    constant_velocity(obs[None].astype(np.float32), n_f, fps)
+    q = np.asarray(ws.q_home)
+    for hs in (held, mixed):
+        prob = planner.PlanningProblem.create(
+            ws.robot, q, ws.q_pick[0], times=rel - dt, boxes=ws.boxes, human=hs,
+            delta=config.delta, warm=np.repeat(q[None], len(rel), 0),
+        )  # fmt: skip
+        res = _plan(prob, config=pcfg)
+        fb = _fallback(res, prob, dt, pcfg)
+        _verify(res.trajectory, prob, pcfg)
+        _verify(jnp.asarray(np.asarray(_line(prob, pcfg)[0]), jnp.float32), prob, pcfg)
+        jax.block_until_ready(fb.trajectory)
+    n = int(round(dt / config.physics_dt))
+    jax.block_until_ready(_flanges(ws.robot, jnp.zeros((n, ws.robot.dof), jnp.float32)))
+    return time.perf_counter() - t0
+
+
+def synthetic_pose(ws: Workspace) -> np.ndarray:
+    """(J, 3) a seated person at rest in the workspace (for compiling, not for metrics)."""
+    subj = synthetic.draw_subject(ws.task, seed=0)
+    rest = synthetic.rest_positions(subj, ws.task)
+    return synthetic.body_poses(rest["right"][None], rest["left"][None], subj, ws.task)[0]
+
+
+def _score_hand(person, rec, n_f):
+    """MHD of the moving hand over the horizon: mixture mean, constant velocity, hold."""
+    k = rec["k"]
+    if k + n_f >= person.n_frames:
+        return None
+    j = person.moving_hand(k, n_f)
+    if j is None:
+        return None
+    truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
+    hold = np.repeat(rec["hold"][None, j], n_f, 0)
+    score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
+    return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
+                mhd_hold=score(hold))  # fmt: skip
+
+
+def _held(pose, sigma, ja, jb, u, radii, T):
+    """The current pose's body spheres, held still with isotropic ``sigma`` (m)."""
+    pose = np.asarray(pose, np.float64)
+    centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
+    return planner.static_human(centres, sigma, radii, T)

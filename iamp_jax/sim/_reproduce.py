@@ -1,0 +1,248 @@
+"""Reproduce the paper's Tables I and II: train, run every row with and without
+prediction over seeds, and print our figures beside the paper's.
+
+Per row (``Scenario``):
+1. the predictor is trained on synthetic demonstrations of the row's arrangement and task
+   order (``train_predictor``; subjects drawn from ``train_seed``);
+2. the task policy is learned by Q-learning against the task-level simulator
+   (``train_policy``; R_prep from the demonstrations' next-action frequencies, eq. 5);
+3. each seed draws a person the predictor never saw (``synthetic.draw_subject`` with
+   seed ``10_000 + seed``) and runs the closed loop twice, with prediction and with the
+   current pose only, on the same person, sensor noise and policy; the measured delay of
+   every fetch updates the Q table between seeds (paper IV.B: "the delay reward is
+   measured during runtime").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import task as tasks
+from ..human import synthetic
+from ..predict import IntentionPredictor, PredictorConfig
+from ._loop import LoopConfig, run_episode
+from ._scenarios import Scenario
+from ._workspace import build_scene, workspace
+
+__all__ = [
+    "ReproduceConfig",
+    "train_predictor",
+    "train_policy",
+    "run_scenario",
+    "reproduce",
+    "format_table",
+    "next_start_proba",
+]
+
+_METRICS = (
+    "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "predict_ms_p50", "predict_ms_p99",
+    "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
+    "contact_s", "contact_step_fraction", "min_distance_m", "ok_fraction", "unsafe_brakes",
+    "escapes", "compiles", "realtime_factor", "finished",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """Sizes of a reproduction run (``quick()`` for CI and smoke tests)."""
+
+    seeds: int = 3
+    train_subjects: int = 5
+    train_demos: int = 3
+    train_seed: int = 0
+    predictor: PredictorConfig = dataclasses.field(
+        default_factory=lambda: PredictorConfig(spgp_steps=60, max_windows=200, progress=False)
+    )
+    q_episodes: int = 1000
+    loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
+    contacts: bool = True
+    """Ground truth from MuJoCo (False: no scene, no contact figures)."""
+
+    @classmethod
+    def quick(cls, **overrides) -> ReproduceConfig:
+        """One seed, a small predictor and short episodes (about a minute a row)."""
+        base = dict(
+            seeds=1,
+            train_subjects=3,
+            train_demos=2,
+            predictor=PredictorConfig(
+                spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, progress=False
+            ),
+            q_episodes=200,
+            loop=LoopConfig(max_time_s=45.0),
+        )
+        base.update(overrides)
+        return cls(**base)
+
+
+def _task(sc: Scenario) -> synthetic.TableTaskConfig:
+    ids = synthetic.ARRANGEMENTS[sc.arrangement]
+    order = tasks.TaskOrder.parse(sc.order, actions=ids)
+    return synthetic.TableTaskConfig(arrangement=sc.arrangement, order=str(order))
+
+
+def train_predictor(sc: Scenario, config: ReproduceConfig):
+    """(predictor, database) trained on the row's arrangement and order."""
+    task = _task(sc)
+    db = synthetic.table_task(
+        task, seed=config.train_seed, n_subjects=config.train_subjects,
+        demos_per_subject=config.train_demos,
+    )  # fmt: skip
+    return IntentionPredictor().fit(db, config.predictor), db
+
+
+def next_start_proba(db, ids):
+    """p(n^h | p) for eq. 5: how often each action starts next at each human progress
+    state in the demonstrations (counts in ``ids`` order); unseen states: uniform over the
+    actions not done yet."""
+    counts: dict = {}
+    A = len(ids)
+    for d in db:
+        done = np.zeros(A, np.int64)
+        for lab, _, _ in tasks.segments(d.labels):
+            counts.setdefault(tuple(done), np.zeros(A))[lab] += 1
+            done[lab] += 1
+
+    def fn(p_human):
+        key = tuple(int(x) for x in np.asarray(p_human)[:A])
+        c = counts.get(key)
+        if c is None or c.sum() == 0:
+            open_ = np.asarray(p_human)[:A] == 0
+            return open_ / max(open_.sum(), 1)
+        return c / c.sum()
+
+    return fn
+
+
+def train_policy(sc: Scenario, db, config: ReproduceConfig):
+    """(QTable, TaskModel, next_proba) learned by Q-learning on the task simulator."""
+    ids = synthetic.ARRANGEMENTS[sc.arrangement]
+    model = tasks.TaskModel.from_order(
+        str(tasks.TaskOrder.parse(sc.order, actions=ids)),
+        actions=ids, human_actions=ids, robot_actions=ids,
+    )  # fmt: skip
+    next_proba = next_start_proba(db, ids)
+    sim = tasks.TaskSimulator(model, human_duration_s=3.0, robot_duration_s=6.0)
+    table = tasks.q_learning(
+        model, sim, tasks.QLearningConfig(episodes=config.q_episodes, seed=config.train_seed),
+        next_proba=next_proba,
+    )  # fmt: skip
+    return table, model, next_proba
+
+
+def _chooser(table):
+    def choose(p, options):
+        try:
+            a = table.policy(p)
+        except ValueError:
+            return min(options)
+        return a if a in options else min(options)
+
+    return choose
+
+
+def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=None) -> dict:
+    """Train and run one row; returns per-arm lists of episode metrics and timings."""
+    config = config or ReproduceConfig()
+    t0 = time.perf_counter()
+    pred, db = train_predictor(sc, config)
+    train_s = time.perf_counter() - t0
+    table, model, next_proba = train_policy(sc, db, config)
+    ws = workspace(_task(sc), sc.robot)
+    scene = build_scene(ws) if config.contacts else None
+    loop = dataclasses.replace(config.loop, delta=sc.delta)
+    order = tasks.TaskOrder.parse(sc.order, actions=ws.task.ids)
+    arms: dict = {"pred": [], "nopred": []}
+    for seed in range(config.seeds):
+        subject = synthetic.draw_subject(ws.task, seed=10_000 + seed, name=f"sim{seed}")
+        for arm, use in (("pred", True), ("nopred", False)):
+            ep = run_episode(
+                ws, pred, order, subject=subject, scene=scene, choose=_chooser(table),
+                behaviour=sc.behaviour, config=dataclasses.replace(loop, prediction=use),
+                seed=seed,
+            )  # fmt: skip
+            arms[arm].append(ep.metrics)
+            if use:
+                for f in ep.fetches:
+                    if "after" not in f:
+                        continue
+                    r = tasks.task_reward(model, f["state"], f["action"], f["delay"], next_proba)
+                    table.update(f["state"], f["action"], r, f["after"])
+            if progress is not None:
+                progress.update()
+    return dict(scenario=sc, arms=arms, train_s=train_s, fit_report=pred.fit_report_)
+
+
+def _summary(runs: list[dict]) -> dict:
+    out = {}
+    for k in _METRICS:
+        vals = np.array([float(r[k]) for r in runs], np.float64)
+        finite = vals[np.isfinite(vals)]
+        out[k] = dict(
+            mean=float(finite.mean()) if finite.size else float("nan"),
+            std=float(finite.std()) if finite.size else float("nan"),
+        )
+    return out
+
+
+def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool = True) -> list:
+    """Run every scenario; returns one JSON-ready dict per row (mean and std over seeds
+    of every metric, with and without prediction, and the paper's figures)."""
+    from tqdm.auto import tqdm
+
+    config = config or ReproduceConfig()
+    scenarios = list(scenarios)
+    bar = tqdm(total=len(scenarios) * config.seeds * 2, desc="reproduce", unit="episode",
+               disable=not progress)  # fmt: skip
+    rows = []
+    for sc in scenarios:
+        res = run_scenario(sc, config, progress=bar)
+        rows.append(
+            dict(
+                name=sc.name,
+                group=sc.group,
+                arrangement=sc.arrangement,
+                order=sc.order,
+                delta=sc.delta,
+                robot=sc.robot,
+                behaviour=sc.behaviour,
+                paper=sc.paper,
+                seeds=config.seeds,
+                train_s=res["train_s"],
+                pred=_summary(res["arms"]["pred"]),
+                nopred=_summary(res["arms"]["nopred"]),
+            )  # fmt: skip
+        )
+    bar.close()
+    return rows
+
+
+def _fmt(x, spec=".2f"):
+    return "-" if x is None or not np.isfinite(x) else format(x, spec)
+
+
+def format_table(rows: list) -> str:
+    """Our figures beside the paper's, one line per row (means over seeds)."""
+    head = (
+        f"{'scenario':<14}{'order':<28}{'delta':>6} | {'pred ms':>8}{'paper':>7} | "
+        f"{'MHD cm':>7}{'CV':>6}{'paper':>7} | {'smooth NoPred':>13}{'Pred':>7}"
+        f"{'paper':>13} | {'contacts P/N':>12} | {'done s':>7}{'delay':>6}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        p, n, pp = r["pred"], r["nopred"], r["paper"]
+        lines.append(
+            f"{r['name']:<14}{r['order']:<28}{r['delta']:>6.2f} | "
+            f"{_fmt(p['predict_ms_p50']['mean']):>8}{_fmt(pp.get('predict_ms'), '.1f'):>7} | "
+            f"{_fmt(p['mhd_cm']['mean'], '.1f'):>7}{_fmt(p['mhd_cv_cm']['mean'], '.1f'):>6}"
+            f"{_fmt(pp.get('mhd_cm'), '.1f'):>7} | "
+            f"{_fmt(n['smoothness']['mean']):>13}{_fmt(p['smoothness']['mean']):>7}"
+            f"{_fmt(pp.get('smooth_nopred')) + ' / ' + _fmt(pp.get('smooth_pred')):>13} | "
+            f"{_fmt(p['contacts']['mean'], '.1f') + ' / ' + _fmt(n['contacts']['mean'], '.1f'):>12}"
+            f" | {_fmt(p['completion_s']['mean'], '.1f'):>7}{_fmt(p['delay_s']['mean'], '.1f'):>6}"
+        )
+    return "\n".join(lines)
