@@ -1,239 +1,204 @@
-"""``iamp demo``: the main job on the embedded default data, with what exists so far.
+"""``iamp demo``: the main job, the paper's system on the embedded default.
 
-Five stages, each reporting its compile and run time separately:
-1. DTW on skeleton-like windows (10 joints x 3 = 30 dims, 15 frames = 1 s at 15 Hz).
-2. GAK on the same windows.
-3. A FITC sparse GP fitted on a 1-D function.
-4. The collision bound on a batch of robot-sphere / human-sphere pairs, checked against
-   Monte Carlo.
-5. The intention predictor, trained on the synthetic 1x4 table task and evaluated on a
-   held-out subject (hand MHD at 1 s, next-action probability, latency).
-6. The planner: at several moments of a held-out demonstration, the prediction becomes
-   human sphere Gaussians (eqs. 8-9) and the iiwa14 plans a sweep across its side of the
-   table (start and goal by IK) with delta = 0.95 on the whole-body, continuous-time bound;
-   when no start is feasible it brakes, and the braking is checked too; so is the
-   straight line.
-The MDP task planner and the simulator join the demo with their issues.
+1. Generate synthetic demonstrations of the 1x4 table task (``human.synthetic``).
+2. Train the intention predictor on them (or load ``--model``).
+3. Train the task policy by Q-learning (eq. 5 with the demonstrations' next actions).
+4. Run the 1x4 scenario in closed loop, with and without prediction, on a simulated person
+   the predictor never saw: MuJoCo scene, 0.5 s replanning, contacts from MuJoCo.
+5. Print the Table I row beside the paper's, and write to ``--out DIR``: ``results.json``,
+   ``prediction.png`` (the moving hand 1 s ahead, predicted mean +- 2 sd vs truth),
+   ``bound.png`` (the plan's collision bound per step vs 1 - delta), ``accelerations.png``
+   (joint accelerations with and without prediction) and ``episode.gif`` (MuJoCo
+   offscreen; skipped with the reason where no GL backend exists).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import time
+from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from . import kernels
-from .human import synthetic
-from .predict import IntentionPredictor, PredictorConfig, evaluate
+from . import sim
+from .predict import IntentionPredictor
+
+__all__ = ["run_demo"]
 
 
-def _timed(fn, *args):
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(*args))
-    run = time.perf_counter() - t0
-    return out, max(first - run, 0.0), run
-
-
-def _windows(rng, n, T=15, J=10):
-    """Smooth random reaching-like joint trajectories, (n, T, 3J) metres."""
-    t = np.linspace(0, 1, T)[None, :, None]
-    start = rng.normal(0, 0.2, (n, 1, 3 * J))
-    goal = start + rng.normal(0, 0.25, (n, 1, 3 * J))
-    s = 10 * t**3 - 15 * t**4 + 6 * t**5  # minimum jerk
-    return (start + (goal - start) * s + rng.normal(0, 0.005, (n, T, 3 * J))).astype(np.float32)
-
-
-def _plan_stage(pred, test, quick: bool) -> dict:
-    """Plan around predicted human motion at several moments of a held-out demo."""
-    from . import planner, robot
-    from .task import progress_states
-
-    arm = robot.iiwa14()
-    ends = robot.ik(
-        arm, np.array([[0.1, 0.55, 0.3], [0.1, -0.55, 0.3]]), q_init=[0, 0.9, 0, -1.4, 0, 0.8, 0]
-    )
-    if not bool(np.all(ends.success)):
-        raise RuntimeError("IK failed for the demo's start and goal.")
-    T, delta = 16, 0.95
-    times = np.linspace(0.0, 2.0, T)
+def _config(quick: bool) -> sim.ReproduceConfig:
     if quick:
-        cfg = planner.PlannerConfig(n_waypoints=T, n_starts=4, n_iters=30)
-    else:
-        cfg = planner.PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
-    table = np.eye(4)
-    table[:3, 3] = [0.45, 0.0, -0.01]
-    fn = jax.jit(planner.plan, static_argnames="config")
-    # the straight-line check: one compiled program, not op by op
-    initial = jax.jit(planner.initial_trajectories, static_argnames="config")
-    check = jax.jit(planner.verify, static_argnames="config")
-    d = test[0]
-    n_p, n_f = pred.config_.features.n_p, pred.config_.features.n_f
-    prog = progress_states(d.labels, test.n_actions)
-    # moments whose window has every joint tracked at least once (a dropout that covers
-    # the whole window is refused by the predictor: a control loop would hold instead)
-    moments = [
-        s for s in range(2 * n_p, d.n_frames - n_f, 25) if d.valid[s - n_p + 1 : s + 1].any(0).all()
-    ][: 2 if quick else 8]
-    runs, ok, worst, line_worst, compile_s, brake_safe = [], 0, 0.0, 0.0, 0.0, 0
-    for k, s in enumerate(moments):
-        w = slice(s - n_p + 1, s + 1)
-        hp = pred.predict(d.positions[w], prog[s], valid=d.valid[w])
-        hs = planner.human_spheres(hp, test.skeleton, times)
-        prob = planner.PlanningProblem.create(
-            arm, ends.q[0], ends.q[1], times=times, human=hs, delta=delta,
-            boxes=[(table, [0.9, 0.9, 0.01])], seed=k,
-        )  # fmt: skip
-        t0 = time.perf_counter()
-        res = jax.block_until_ready(fn(prob, config=cfg))
-        dt = time.perf_counter() - t0
-        if k == 0:
-            t1 = time.perf_counter()
-            res = jax.block_until_ready(fn(prob, config=cfg))
-            compile_s = dt - (time.perf_counter() - t1)
-        else:
-            runs.append(dt)
-        ok += res.ok
-        if res.ok:
-            worst = max(worst, float(res.max_bound))
-        else:  # no start is feasible: brake to rest, itself checked
-            brake_safe += bool(planner.hold_if_infeasible(res, prob, 0.5, cfg).safe)
-        line = initial(prob, cfg)[0]
-        line_worst = max(line_worst, float(check(line, prob, cfg).max_bound))
-    return dict(
-        steps=len(moments),
-        ok=int(ok),
-        braking_safe=int(brake_safe),
-        delta=delta,
-        max_bound=worst,
-        line_bound=line_worst,
-        compile_s=max(compile_s, 0.0),
-        run_ms=1e3 * float(np.median(runs)) if runs else float("nan"),
+        return sim.ReproduceConfig.quick(seeds=1, loop=sim.LoopConfig(max_time_s=40.0))
+    return sim.ReproduceConfig(
+        seeds=2,
+        train_subjects=4,
+        train_demos=3,
+        q_episodes=500,
+        predictor=dataclasses.replace(
+            sim.ReproduceConfig.quick().predictor, spgp_steps=40, max_windows=150
+        ),
     )
 
 
-def run_demo(quick: bool = False, seed: int = 0) -> dict:
-    rng = np.random.default_rng(seed)
-    n = 50 if quick else 200
-    pairs = 2**12 if quick else 2**18
-    results: dict = {}
-    stages = tqdm(total=6, desc="iamp demo", unit="stage")
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
 
-    X = _windows(rng, n)
-    D, c, r = _timed(jax.jit(kernels.dtw_matrix), X, X)
-    results["dtw_matrix"] = dict(
-        shape=list(D.shape), compile_s=c, run_ms=r * 1e3, us_per_pair=r / n**2 * 1e6
-    )
-    stages.update()
 
-    sigma = kernels.gak_sigma(X, seed=seed)
-    G, c, r = _timed(jax.jit(kernels.gak_matrix), X, X, sigma)
-    eig_min = float(np.linalg.eigvalsh(np.asarray(G, np.float64)).min())
-    results["gak_matrix"] = dict(
-        shape=list(G.shape), sigma=sigma, compile_s=c, run_ms=r * 1e3, min_eigenvalue=eig_min
-    )
-    stages.update()
+def _plots(out: Path, ep_pred, ep_nopred, delta: float, fps: float) -> list[str]:
+    import matplotlib
 
-    x = np.sort(rng.uniform(-3, 3, 500))
-    y = np.sin(2 * x) + 0.1 * rng.normal(size=500)
-    z = np.linspace(-3, 3, 30)
-    xs = np.linspace(-3.5, 3.5, 200)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
-    def se(a, b):
-        return jnp.exp(-0.5 * (a[:, None] - b[None, :]) ** 2 / 0.5**2)
+    written = []
+    recs = [s for s in ep_pred.steps if s.get("hand_plot") is not None]
+    if recs:
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+        t = np.array([r["hand_plot"]["t"] for r in recs])
+        mean = np.array([r["hand_plot"]["mean"] for r in recs])
+        sd = np.array([r["hand_plot"]["sd"] for r in recs])
+        truth = np.array([r["hand_plot"]["truth"] for r in recs])
+        for i, ax in enumerate(axes):
+            ax.fill_between(t, mean[:, i] - 2 * sd[:, i], mean[:, i] + 2 * sd[:, i], alpha=0.3,
+                            label="predicted +- 2 sd")  # fmt: skip
+            ax.plot(t, mean[:, i], label="predicted mean")
+            ax.plot(t, truth[:, i], "k--", label="truth")
+            ax.set_ylabel(f"{'xyz'[i]} (m)")
+        axes[0].set_title("right hand 1 s ahead: prediction vs truth")
+        axes[0].legend(fontsize=7)
+        axes[-1].set_xlabel("time the prediction is for (s)")
+        fig.tight_layout()
+        fig.savefig(out / "prediction.png", dpi=110)
+        plt.close(fig)
+        written.append("prediction.png")
+    fig, ax = plt.subplots(figsize=(7, 3))
+    for ep, name in ((ep_pred, "with prediction"), (ep_nopred, "current pose only")):
+        pts = [(s["t"], s["bound"]) for s in ep.steps if s.get("bound") is not None]
+        if pts:
+            a = np.array(pts)
+            ax.semilogy(a[:, 0], np.maximum(a[:, 1], 1e-12), ".", label=name)
+    ax.axhline(1 - delta, color="r", label="1 - delta")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("plan's collision bound")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "bound.png", dpi=110)
+    plt.close(fig)
+    written.append("bound.png")
+    fig, ax = plt.subplots(figsize=(7, 3))
+    for ep, name in ((ep_pred, "with prediction"), (ep_nopred, "current pose only")):
+        dt = ep.times[1] - ep.times[0]
+        qdd = np.diff(ep.q, 2, axis=0) / dt**2
+        ax.plot(ep.times[1:-1], np.linalg.norm(qdd, axis=1), label=name, lw=0.8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("|joint acceleration| (rad/s^2)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "accelerations.png", dpi=110)
+    plt.close(fig)
+    written.append("accelerations.png")
+    return written
 
-    def fit(xx, yy):
-        return kernels.fitc_predict(
-            se(z, z), se(z, xx), jnp.ones(len(xx)), yy, 0.01, se(z, xs), jnp.ones(len(xs))
-        )
 
-    (mean, var), c, r = _timed(jax.jit(fit), x, y)
-    rmse = float(np.sqrt(np.mean((np.asarray(mean) - np.sin(2 * xs)) ** 2)))
-    results["fitc"] = dict(N=500, M=30, compile_s=c, run_ms=r * 1e3, rmse_vs_truth=rmse)
-    stages.update()
+def _video(out: Path, ws, ep, max_frames: int = 120) -> str:
+    """Render the episode; returns what happened (the file name or why it was skipped)."""
+    try:
+        scene = sim.build_scene(ws)
+        stride = max(1, int(np.ceil(len(ep.times) / max_frames)))
+        frames = []
+        with scene.renderer(240, 320) as r:
+            for i in range(0, len(ep.times), stride):
+                scene.set_robot(ep.q[i])
+                if ep.human is not None and np.all(np.isfinite(ep.human[i])):
+                    scene.set_human(ep.human[i])
+                scene.forward()
+                frames.append(r.render())
+        dt = (ep.times[1] - ep.times[0]) * stride
+        sim.write_gif(frames, out / "episode.gif", fps=max(1, int(round(1 / dt))))
+        return "episode.gif"
+    except sim.OffscreenUnavailable as e:
+        return f"skipped: {e}"
 
-    Q, _ = np.linalg.qr(rng.normal(size=(pairs, 3, 3)))
-    sig = rng.uniform(0.02, 0.15, (pairs, 3))
-    S = ((Q * sig[:, None, :] ** 2) @ np.transpose(Q, (0, 2, 1))).astype(np.float32)
-    mu = (rng.normal(size=(pairs, 3)) * 0.3).astype(np.float32)
-    o = np.zeros((pairs, 3), np.float32)
-    rad = rng.uniform(0.08, 0.2, pairs).astype(np.float32)
-    B, c, r = _timed(jax.jit(jax.vmap(kernels.sphere_collision_bound)), mu, S, o, rad)
-    B = np.asarray(B)
-    # Monte Carlo check on a few pairs
-    idx = rng.choice(pairs, 64, replace=False)
-    ok = 0
-    for i in idx:
-        smp = rng.multivariate_normal(mu[i], S[i], size=4000)
-        p = np.mean(np.linalg.norm(smp - o[i], axis=1) <= rad[i])
-        ok += B[i] >= p - 4 * np.sqrt(max(p * (1 - p), 1 / 4000) / 4000)
-    results["collision_bound"] = dict(
-        pairs=pairs,
-        compile_s=c,
-        run_ms=r * 1e3,
-        Mbounds_per_s=pairs / r / 1e6,
-        mc_checked=len(idx),
-        mc_bound_held=int(ok),
-    )
-    stages.update()
 
-    db = synthetic.table_task(
-        seed=seed, n_subjects=3 if quick else 6, demos_per_subject=1 if quick else 4
-    )
-    test_subject = db.subjects[-1]
-    train, test = db.split_by_subject([test_subject])
-    cfg = PredictorConfig(
-        spgp_steps=20 if quick else 100,
-        max_windows=80 if quick else 300,
-        ivm_sigma=5.0 if quick else None,
-        ivm_lam=1e-3 if quick else None,
-        progress=False,
-    )
+def run_demo(
+    quick: bool = False, seed: int = 0, out: str | Path = "iamp-demo", model: str | None = None
+) -> dict:
+    """The main job (module docstring). Returns the results dict written to results.json."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = _config(quick)
+    cfg = dataclasses.replace(cfg, train_seed=seed)
+    sc = sim.scenario("1x4")
+    stages = tqdm(total=5, desc="iamp demo", unit="stage")
     t0 = time.perf_counter()
-    pred = IntentionPredictor().fit(train, cfg)
+    if model is None:
+        pred, db = sim.train_predictor(sc, cfg)
+    else:
+        pred = IntentionPredictor.load(model)
+        if len(pred.action_names_) != 4:
+            raise ValueError(
+                f"{model} predicts {len(pred.action_names_)} actions; the demo's 1x4 task "
+                "needs a predictor of its 4 Take actions (train one with `iamp train`)."
+            )
+        _, db = sim.train_predictor(sc, dataclasses.replace(cfg, train_subjects=2))
     train_s = time.perf_counter() - t0
-    ev = evaluate(pred, test, step=3)
-    results["predictor"] = dict(train_s=train_s, order=db.meta["order"], **ev)
     stages.update()
-    results["planner"] = _plan_stage(pred, test, quick)
+    t0 = time.perf_counter()
+    table, _, _ = sim.train_policy(sc, db, cfg)
+    policy_s = time.perf_counter() - t0
+    stages.update()
+    ws = sim.workspace(sim._reproduce._task(sc), sc.robot)
+    scene = sim.build_scene(ws)
+    order = sim._reproduce.tasks.TaskOrder.parse(sc.order, actions=ws.task.ids)
+    choose = sim._reproduce._chooser(table)
+    runs = {"pred": [], "nopred": []}
+    episodes = {}
+    for s in range(cfg.seeds):
+        subject = sim._reproduce.synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
+        for arm, use in (("pred", True), ("nopred", False)):
+            loop = dataclasses.replace(cfg.loop, delta=sc.delta, prediction=use)
+            ep = sim.run_episode(ws, pred, order, subject=subject, scene=scene, choose=choose,
+                                 config=loop, seed=seed + s)  # fmt: skip
+            runs[arm].append(ep.metrics)
+            episodes.setdefault(arm, ep)
+        stages.update(1 if s == cfg.seeds - 1 else 0)
+    stages.update(1 - (cfg.seeds > 0))
+    row = dict(
+        name=sc.name, group=sc.group, arrangement=sc.arrangement, order=sc.order, delta=sc.delta,
+        robot=sc.robot, behaviour=sc.behaviour, paper=sc.paper, seeds=cfg.seeds, train_s=train_s,
+        pred=sim._reproduce._summary(runs["pred"]), nopred=sim._reproduce._summary(runs["nopred"]),
+    )  # fmt: skip
+    files = _plots(out, episodes["pred"], episodes["nopred"], sc.delta, ws.task.fps)
+    stages.update()
+    video = _video(out, ws, episodes["pred"])
+    if video.endswith(".gif"):
+        files.append(video)
     stages.update()
     stages.close()
-
-    print(f"\niamp-jax kernel tour ({jax.devices()[0].platform}, float32)")
-    print(f"{'stage':<18}{'compile s':>10}{'run ms':>10}  result")
-    rows = [
-        (
-            "dtw_matrix",
-            results["dtw_matrix"],
-            f"{n}x{n} windows, {results['dtw_matrix']['us_per_pair']:.2f} us/pair",
-        ),
-        ("gak_matrix", results["gak_matrix"], f"PSD: min eigenvalue {eig_min:.2e}"),
-        ("fitc_predict", results["fitc"], f"N=500, M=30, RMSE vs truth {rmse:.3f}"),
-        (
-            "collision_bound",
-            results["collision_bound"],
-            f"{results['collision_bound']['Mbounds_per_s']:.1f} M bounds/s; bound >= MC in "
-            f"{ok}/{len(idx)}",
-        ),
-    ]
-    for name, rres, text in rows:
-        print(f"{name:<18}{rres['compile_s']:>10.2f}{rres['run_ms']:>10.2f}  {text}")
-    p = results["predictor"]
+    results = dict(
+        scenario=row, train_s=train_s, policy_s=policy_s, fit_report=pred.fit_report_
+        if model is None else None, episodes=runs, files=files, video=video,
+    )  # fmt: skip
+    (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
+    print("\niamp-jax closed loop, Table I row 1x4 (ours: mean over seeds; paper beside)")
+    print(sim.format_table([row]))
+    p, n = row["pred"], row["nopred"]
     print(
-        f"{'predictor':<18}{p['train_s']:>10.1f}{p['p50_ms']:>10.2f}  1x4 {p['order']}, held-out "
-        f"subject: hand MHD {p['mhd_cm']:.1f} cm (paper 6.7), true next action p = "
-        f"{p['next_true_p']:.2f}, p99 {p['p99_ms']:.2f} ms (train s / p50 ms)"
+        f"\nwith prediction: {p['ok_fraction']['mean']:.0%} of steps planned ok, min robot-human "
+        f"distance {p['min_distance_m']['mean']:.3f} m, {p['contacts']['mean']:.1f} contacts "
+        f"(current pose only: {n['contacts']['mean']:.1f}); plan p50 "
+        f"{p['plan_ms_p50']['mean']:.0f} ms; loop {p['realtime_factor']['mean']:.1f}x real time"
     )
-    pl = results["planner"]
-    print(
-        f"{'plan':<18}{pl['compile_s']:>10.2f}{pl['run_ms']:>10.2f}  iiwa14 around the predicted "
-        f"person: {pl['ok']}/{pl['steps']} steps ok (else brake: "
-        f"{pl['braking_safe']}/{pl['steps'] - pl['ok']} safe), body bound "
-        f"{pl['max_bound']:.3g} <= {1 - pl['delta']:.2f}; straight line {pl['line_bound']:.3g}"
-    )
+    print(f"predictor trained in {train_s:.0f} s, policy in {policy_s:.1f} s; video: {video}")
+    print(f"results and plots in {out}/: {', '.join(['results.json'] + files)}")
     return results

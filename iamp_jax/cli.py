@@ -1,17 +1,23 @@
-"""Command-line interface: ``iamp demo``, ``iamp bench``, ``iamp --version``.
+"""Command-line interface.
 
-The simulator, predictor and planner commands (``reproduce``, ``train``, ``sweep``) arrive
-with their issues; until then ``iamp demo`` tours the numerical kernels on realistic sizes.
+- ``iamp demo [--quick] [--out DIR] [--model MODEL]``: the main job (``_demo``).
+- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--json FILE]``: the paper's tables,
+  ours beside theirs.
+- ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
+- ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
 from ._version import __version__
+
+_BENCHES = ("dtw", "gak", "collision", "bound", "fk", "plan", "predict", "safety")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -22,13 +28,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"iamp-jax {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     d = sub.add_parser("demo", help="run the main job on the embedded default data")
-    d.add_argument("--quick", action="store_true", help="smaller problem sizes")
-    d.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    d.add_argument("--quick", action="store_true", help="smaller sizes (about a minute)")
+    d.add_argument("--out", default="iamp-demo", metavar="DIR", help="output folder")
+    d.add_argument("--json", metavar="FILE", help="also write the results JSON here")
+    d.add_argument("--model", metavar="MODEL", help="a predictor saved by `iamp train`")
     d.add_argument("--seed", type=int, default=0)
+    r = sub.add_parser("reproduce", help="reproduce the paper's Table I or II")
+    r.add_argument("table", choices=["table1", "table2"])
+    r.add_argument("--quick", action="store_true", help="one seed, small sizes")
+    r.add_argument("--seeds", type=int, help="episodes per row and arm")
+    r.add_argument("--rows", nargs="*", help="only these rows (scenario names)")
+    r.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    t = sub.add_parser("train", help="train a predictor from demonstration files")
+    t.add_argument("data", nargs="+", help=".npz, .csv (KINECT_UPPER_10 columns) or Kinect .txt")
+    t.add_argument("--out", required=True, metavar="MODEL", help="where to save (.npz)")
+    t.add_argument("--fps", type=float, default=15.0)
+    t.add_argument("--quick", action="store_true", help="a small, fast predictor")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
-    b.add_argument(
-        "names", nargs="*", default=["dtw", "gak", "collision"], help="subset of: dtw gak collision"
-    )
+    b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
     return p
 
 
@@ -41,23 +58,92 @@ def _bench(names: list[str]) -> int:
     import importlib
 
     for name in names:
-        if name not in ("dtw", "gak", "collision"):
-            print(f"unknown benchmark {name!r}; choose from dtw gak collision", file=sys.stderr)
+        if name not in _BENCHES:
+            print(f"unknown benchmark {name!r}; choose from {' '.join(_BENCHES)}", file=sys.stderr)
             return 2
         importlib.import_module(f"bench_{name}").run()
+    return 0
+
+
+def _reproduce(args) -> int:
+    from . import sim
+
+    rows = sim.TABLE1 if args.table == "table1" else sim.TABLE2
+    if args.rows:
+        unknown = [n for n in args.rows if n not in {r.name for r in rows}]
+        if unknown:
+            print(f"unknown rows {unknown}; choose from {[r.name for r in rows]}", file=sys.stderr)
+            return 2
+        rows = [r for r in rows if r.name in args.rows]
+    cfg = sim.ReproduceConfig.quick() if args.quick else sim.ReproduceConfig()
+    if args.seeds:
+        cfg = dataclasses.replace(cfg, seeds=args.seeds)
+    out = sim.reproduce(rows, cfg)
+    print(sim.format_table(out))
+    if args.json:
+        from ._demo import _jsonable
+
+        Path(args.json).write_text(json.dumps(_jsonable(out), indent=2))
+        print(f"rows written to {args.json}")
+    return 0
+
+
+def _load_demo(path: Path, fps: float):
+    from . import human
+
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        return human.load_npz(path)
+    if suffix == ".csv":
+        return human.load_csv(path, human.KINECT_UPPER_10, fps=fps)
+    if suffix == ".txt":
+        return human.load_kinect_text(path, human.KINECT_UPPER_10.n_joints, fps=fps)
+    raise ValueError(f"{path}: unknown demonstration format {suffix!r}; use .npz, .csv or .txt.")
+
+
+def _train(args) -> int:
+    from . import human
+    from .predict import IntentionPredictor, PredictorConfig
+
+    demos = []
+    for name in args.data:
+        path = Path(name)
+        if not path.is_file():
+            print(f"no such file: {path}", file=sys.stderr)
+            return 2
+        try:
+            demos.append(_load_demo(path, args.fps))
+        except ValueError as e:
+            print(str(e), file=sys.stderr)
+            return 2
+    db = human.MotionDatabase(tuple(demos), human.KINECT_UPPER_10)
+    cfg = PredictorConfig(progress=True)
+    if args.quick:
+        cfg = PredictorConfig(spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3)
+    pred = IntentionPredictor().fit(db, cfg)
+    path = pred.save(args.out)
+    print(f"predictor of {len(pred.action_names_)} actions saved to {path}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "demo":
-        from ._demo import run_demo
+        from ._demo import _jsonable, run_demo
 
-        results = run_demo(quick=args.quick, seed=args.seed)
+        try:
+            results = run_demo(quick=args.quick, seed=args.seed, out=args.out, model=args.model)
+        except ValueError as e:
+            print(str(e), file=sys.stderr)
+            return 2
         if args.json:
-            Path(args.json).write_text(json.dumps(results, indent=2))
+            Path(args.json).write_text(json.dumps(_jsonable(results), indent=2))
             print(f"results written to {args.json}")
         return 0
+    if args.command == "reproduce":
+        return _reproduce(args)
+    if args.command == "train":
+        return _train(args)
     if args.command == "bench":
         return _bench(args.names)
     _parser().print_help()

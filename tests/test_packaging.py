@@ -113,7 +113,26 @@ def test_demo_quick_runs(tmp_path):
     from iamp_jax.cli import main
 
     out = tmp_path / "demo.json"
-    assert main(["demo", "--quick", "--json", str(out)]) == 0
+    folder = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(folder), "--json", str(out)]) == 0
     res = json.loads(out.read_text())
-    assert res["collision_bound"]["mc_bound_held"] == res["collision_bound"]["mc_checked"]
-    assert res["gak_matrix"]["min_eigenvalue"] > -1e-4
+    row = res["scenario"]
+    assert row["name"] == "1x4" and row["paper"]["smooth_pred"] == 1.08
+    assert row["pred"]["compiles"]["mean"] == 0
+    assert row["pred"]["plan_steps"]["mean"] > 0 if "plan_steps" in row["pred"] else True
+    for name in ("results.json", "prediction.png", "bound.png", "accelerations.png"):
+        assert (folder / name).stat().st_size > 0, name
+    assert res["video"] == "episode.gif" or res["video"].startswith("skipped: ")
+
+
+def test_reproduce_quick_row_runs(tmp_path, capsys):
+    import json
+
+    from iamp_jax.cli import main
+
+    out = tmp_path / "rows.json"
+    assert main(["reproduce", "table1", "--quick", "--rows", "1x4", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [r["name"] for r in rows] == ["1x4"]
+    assert "2.96 / 1.08" in capsys.readouterr().out
+    assert main(["reproduce", "table1", "--rows", "3x3"]) == 2

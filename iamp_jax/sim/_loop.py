@@ -41,6 +41,7 @@ import numpy as np
 
 from .. import metrics, planner
 from ..human import KINECT_UPPER_10, synthetic
+from ..planner import CostWeights
 from ..predict import constant_velocity
 from ..task import TaskOrder
 from ._person import KinectSensor, SimulatedPerson
@@ -110,6 +111,10 @@ class LoopConfig:
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
     (``_grid``). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
     (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound."""
+    weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=1e-2))
+    """Cost weights of every plan (traced: changing them does not recompile). The
+    acceleration weight is 10x the planner's default: on the 1x4 row it lowered eq. 12
+    from 10.4 to 5.2 without prediction and from 27.8 to 22.0 with it (2 seeds)."""
     window_s: float = 0.75
     """Time the dynamic window covers from the plan's start: the step it will execute
     plus the iiwa's braking time (about 0.2 s) and a margin, s."""
@@ -153,6 +158,8 @@ class Episode:
     """Physics times with at least one robot-human contact."""
     min_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(M,) robot-human distance at each physics step."""
+    human: np.ndarray | None = None
+    """(N, J, 3) the person's true pose at ``times``."""
 
 
 def _nominal(ws: Workspace, q0, q1, floor):
@@ -381,6 +388,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 prob = planner.PlanningProblem.create(
                     robot, q1, phase["goal"], times=times - t_next, qd_start=qd1,
                     boxes=ws.boxes, human=hs, delta=cfg.delta, seed=len(steps), warm=warm,
+                    weights=cfg.weights,
                 )  # fmt: skip
                 t0 = time.perf_counter()
                 res = jax.block_until_ready(_plan(prob, config=pcfg))
@@ -477,6 +485,14 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     dist_t = np.asarray(dist_t)
     n_events = int(np.sum(np.diff(contact_t) > 1.5 * cfg.physics_dt) + 1) if contact_t.size else 0
     contact_steps = len({int(x // dt) for x in contact_t})
+    hand_j = KINECT_UPPER_10.joints.index("hand_right")
+    for s in steps:
+        rec = s.get("hand")
+        if rec is not None and rec["k"] + n_f < person.n_frames:
+            s["hand_plot"] = dict(
+                t=(rec["k"] + n_f) / fps, mean=rec["mean"][-1, hand_j], sd=rec["sd"][-1, hand_j],
+                truth=person.frame_pose(rec["k"] + n_f)[hand_j],
+            )  # fmt: skip
     hands = [_score_hand(person, s["hand"], n_f) for s in steps if s.get("hand") is not None]
     hands = [h for h in hands if h is not None]
 
@@ -512,7 +528,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         fetch_order=[int(f["action"]) for f in fetches],
         person_order=[int(a) for a in person.done_actions],
     )
-    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches)
+    last = (person.n_frames - 2) / fps
+    human = np.stack([person.pose(min(x, last)) for x in sample_t])
+    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches, human=human)
     ep.contact_times, ep.min_distance = contact_t, dist_t
     return ep
 
@@ -548,9 +566,13 @@ def _human(
         hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
     hs = jax.block_until_ready(hs)
     ms = 1e3 * (time.perf_counter() - t0)
-    mean = np.asarray(pred.mixture_mean())
+    proba = np.asarray(pred.action_proba)[:, None, None, None]
+    means, var = np.asarray(pred.mean), np.asarray(pred.var)
+    mean = np.sum(proba * means, 0)
+    mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
     cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
-    record = dict(k=int(k_obs), mean=mean, cv=cv, hold=filled[-1])
+    record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
+                  hold=filled[-1])  # fmt: skip
     return hs, ms, record
 
 

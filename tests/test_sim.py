@@ -1,0 +1,187 @@
+"""Closed loop: the simulated person, the workspace, the replanning loop, the scenarios."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from iamp_jax import sim, task
+from iamp_jax.human import synthetic
+
+TASK = synthetic.TableTaskConfig()
+
+
+# ---- the reactive person -------------------------------------------------------------
+
+
+def _person(behaviour="normal", order=None, seed=3):
+    subject = synthetic.draw_subject(TASK, seed=12_345)
+    order = task.TaskOrder.parse(order or "(0,1)->(2,3)", actions=TASK.ids)
+    return sim.SimulatedPerson(TASK, subject, order, behaviour=behaviour, seed=seed)
+
+
+def test_person_waits_for_the_delivery_and_follows_the_order():
+    p = _person(order="0->1->2->3")
+    p.advance(6.0, delivered=set())
+    assert p.done_actions == [] and p.waiting_s > 5.5  # nothing delivered: waits at rest
+    p.advance(30.0, delivered={1, 2, 3})  # 0 is missing and must come first
+    assert p.done_actions == []
+    p.advance(60.0, delivered={0, 1, 2, 3})
+    assert p.done_actions == [0, 1, 2, 3]
+    assert p.completion_time() is not None
+    np.testing.assert_array_equal(p.progress(p.completion_time() + 0.1), [1, 1, 1, 1])
+    # the hand path really went to each object (the skeleton's hand joint follows it
+    # through the arm's inverse kinematics)
+    for i in range(4):
+        path = np.asarray(p._hands["left" if p.targets[i][1] < 0 else "right"])
+        assert np.linalg.norm(path - (p.targets[i] + [0, 0, 0.03]), axis=1).min() < 0.01
+
+
+def test_person_carries_the_object_and_it_leaves_the_table():
+    p = _person(order="0->1->2->3")
+    p.advance(20.0, delivered={0})
+    grasp = [k for k, kind, obj in p._events if kind == "grasp" and obj == 0][0] / p.fps
+    assert 0 not in p.held_objects(grasp - 0.1)
+    assert 0 in p.held_objects(grasp + 0.1)
+    assert 0 in p.taken(19.9)
+
+
+def test_blocking_person_reaches_while_the_robot_delivers():
+    p = _person("blocking", order="0->1->2->3")
+    p.advance(5.0, delivered={0}, robot_delivering=False)
+    assert p.done_actions == []  # object 0 is ready, but they hold off
+    p.advance(5.5, delivered={0}, robot_delivering=True)
+    assert p.done_actions == [0]  # and reach at once when the robot delivers another one
+
+
+def test_waving_person_moves_the_hands_while_waiting():
+    wave, calm = _person("waving"), _person("normal")
+    for p in (wave, calm):
+        p.advance(4.0, delivered=set())
+    j = synthetic.KINECT_UPPER_10.joints.index("hand_right")
+    spread = [np.ptp([p.frame_pose(k)[j, 1] for k in range(20, 55)]) for p in (wave, calm)]
+    assert spread[0] > 0.2 and spread[1] < 0.03
+
+
+def test_person_and_sensor_errors():
+    with pytest.raises(ValueError, match="behaviour must be one of"):
+        _person("dancing")
+    with pytest.raises(ValueError, match="has"):
+        sim.SimulatedPerson(
+            TASK, synthetic.draw_subject(TASK), task.TaskOrder.parse("0->1"), behaviour="normal"
+        )
+    p = _person()
+    with pytest.raises(ValueError, match="call advance"):
+        p.pose(3.0)
+    s = sim.KinectSensor(TASK, synthetic.draw_subject(TASK, seed=1), seed=0)
+    p.advance(30.0, delivered=set())
+    frames = [s.sense(p.frame_pose(k)) for k in range(p.n_frames - 1)]
+    valid = np.array([v.all() for _, v in frames])
+    assert 0.0 <= 1 - valid.mean() < 0.3  # dropouts come and go
+
+
+# ---- workspace, track, scenarios -----------------------------------------------------
+
+
+def test_workspace_poses_reach_their_targets():
+    ws = sim.workspace(TASK, "iiwa14")
+    flange = np.stack([np.asarray(ws.robot.flange(q))[:3, 3] for q in ws.q_place])
+    np.testing.assert_allclose(flange, ws.targets + [0, 0, ws.place_height], atol=2e-3)
+    with pytest.raises(ValueError, match="robot must be one of"):
+        sim.workspace(TASK, "ur5")
+
+
+def test_track_commits_and_interpolates():
+    tr = sim.Track(np.zeros(2))
+    tr.commit([1.0, 2.0], [[0.0, 0.0], [1.0, 2.0]])
+    np.testing.assert_allclose(tr(1.5), [0.5, 1.0])
+    np.testing.assert_allclose(tr.velocity(1.5), [1.0, 2.0])
+    tr.commit([1.5, 3.0], [[0.5, 1.0], [0.5, 1.0]])  # replaces from 1.5 on
+    np.testing.assert_allclose(tr(2.0), [0.5, 1.0])
+    assert tr.end == 3.0
+
+
+def test_scenarios_are_the_papers_rows():
+    assert [s.order for s in sim.TABLE1] == [
+        "(0,1)->(2,3)", "(1,5)->(2,6)", "(0,4)->(1,5)->(2,6)->(3,7)", "0->1->2->3", "random",
+        "(0,2)->(1,3)", "0->(1,2)->3", "0->(1,2)->3", "0->(1,2)->3",
+    ]  # fmt: skip
+    assert [s.delta for s in sim.TABLE1][-3:] == [0.90, 0.95, 0.99]
+    assert {s.robot for s in sim.TABLE2} == {"fetch"}
+    assert sim.scenario("2x4").paper["smooth_nopred"] == 4.82
+    with pytest.raises(ValueError, match="unknown scenario"):
+        sim.scenario("3x3")
+
+
+# ---- the closed loop -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def trained():
+    cfg = sim.ReproduceConfig.quick(train_subjects=2, train_demos=2)
+    sc = sim.scenario("delta 0.99")
+    pred, db = sim.train_predictor(sc, cfg)
+    table, model, next_proba = sim.train_policy(sc, db, cfg)
+    ws = sim.workspace(sim._reproduce._task(sc), "iiwa14")
+    return dict(pred=pred, table=table, ws=ws, sc=sc, scene=sim.build_scene(ws))
+
+
+def _episode(trained, seed, prediction=True, max_time=30.0):
+    sc, ws = trained["sc"], trained["ws"]
+    cfg = sim.LoopConfig(delta=sc.delta, prediction=prediction, max_time_s=max_time)
+    subject = synthetic.draw_subject(ws.task, seed=10_000 + seed)
+    order = task.TaskOrder.parse(sc.order, actions=ws.task.ids)
+    choose = sim._reproduce._chooser(trained["table"])
+    return sim.run_episode(
+        ws, trained["pred"], order, subject=subject, scene=trained["scene"], choose=choose,
+        config=cfg, seed=seed,
+    )  # fmt: skip
+
+
+_TIMING = {"predict_ms_p50", "predict_ms_p99", "plan_ms_p50", "plan_ms_p99", "realtime_factor"}
+
+
+def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
+    ep = _episode(trained, seed=0)
+    m = ep.metrics
+    assert m["contacts"] == 0 and m["contact_s"] == 0.0  # MuJoCo ground truth, delta 0.99
+    assert m["compiles"] == 0  # everything compiled before the first step
+    assert m["plan_steps"] > 10 and m["ok_fraction"] > 0.5
+    assert np.isfinite(m["smoothness"]) and m["min_distance_m"] > 0
+    assert np.isfinite(m["mhd_cm"]) and m["mhd_cm"] < m["mhd_hold_cm"]
+    assert m["fetch_order"][:1] == [0]  # the order starts with 0: the policy fetches it first
+    again = _episode(trained, seed=0)
+    for k, v in m.items():
+        if k not in _TIMING:
+            assert again.metrics[k] == v or (np.isnan(v) and np.isnan(again.metrics[k])), k
+    np.testing.assert_array_equal(ep.q, again.q)
+
+
+def test_closed_loop_without_prediction_uses_the_current_pose(trained):
+    ep = _episode(trained, seed=1, prediction=False, max_time=12.0)
+    assert ep.metrics["compiles"] == 0
+    assert ep.metrics["plan_steps"] > 5
+    assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
+
+
+def test_loop_config_errors():
+    with pytest.raises(ValueError, match="delta"):
+        sim.LoopConfig(delta=1.5)
+    with pytest.raises(ValueError, match="objects"):
+        sim.LoopConfig(objects="somewhere")
+    with pytest.raises(ValueError, match="physics_dt"):
+        sim.LoopConfig(physics_dt=1.0)
+
+
+def test_format_table_prints_ours_beside_the_paper():
+    sc = sim.scenario("1x4")
+    metric = dict(mean=1.0, std=0.0)
+    summary = {k: metric for k in sim._reproduce._METRICS}
+    row = dict(
+        name=sc.name, group=sc.group, order=sc.order, delta=sc.delta, paper=sc.paper,
+        pred=summary, nopred=dataclasses.replace(sc).paper and summary,
+    )  # fmt: skip
+    text = sim.format_table([row])
+    assert "1x4" in text and "2.96 / 1.08" in text and "52.0" in text
