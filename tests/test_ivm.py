@@ -94,3 +94,15 @@ def test_bad_input(gunpoint):
     m = IVM(sigma=5.0, lam=1e-3, max_import=5).fit(Xtr[:20], ytr[:20])
     with pytest.raises(ValueError, match="dimensions"):
         m.predict(np.zeros((2, 150, 3)))
+
+
+def test_selection_falls_back_when_no_fold_can_score():
+    # each subject performs one class only: every subject fold lacks a class in training
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(30, 8, 2)).astype(np.float32)
+    y = np.repeat([0, 1, 2], 10)
+    X += y[:, None, None] * 0.8
+    with pytest.warns(UserWarning, match="not validated"):
+        clf = IVM(max_import=10).fit(X, y, groups=y)
+    assert clf.selection_ is None and clf.sigma_ > 0
+    assert np.mean(clf.predict(X) == y) > 0.9

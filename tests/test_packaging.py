@@ -136,3 +136,20 @@ def test_reproduce_quick_row_runs(tmp_path, capsys):
     assert [r["name"] for r in rows] == ["1x4"]
     assert "2.96 / 1.08" in capsys.readouterr().out
     assert main(["reproduce", "table1", "--rows", "3x3"]) == 2
+
+
+def test_train_command_saves_a_predictor(tmp_path, capsys):
+    from iamp_jax import human
+    from iamp_jax.cli import main
+    from iamp_jax.predict import IntentionPredictor
+
+    db = human.synthetic.table_task(n_subjects=2, demos_per_subject=1, seed=5)
+    files = [str(human.save_npz(d, tmp_path / f"demo{i}.npz")) for i, d in enumerate(db)]
+    model = tmp_path / "model.npz"
+    assert main(["train", *files, "--out", str(model), "--quick"]) == 0
+    assert "predictor of 4 actions" in capsys.readouterr().out
+    assert len(IntentionPredictor.load(model).action_names_) == 4
+    assert main(["train", str(tmp_path / "missing.npz"), "--out", str(model)]) == 2
+    (tmp_path / "bad.json").write_text("{}")
+    assert main(["train", str(tmp_path / "bad.json"), "--out", str(model)]) == 2
+    assert "unknown demonstration format" in capsys.readouterr().err

@@ -113,7 +113,10 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
         return trajectory_cost(full(x), prob, config, active)[0]
 
     grad = jax.vmap(jax.value_and_grad(cost))
-    opt = optax.adam(config.learning_rate)
+    lr = config.learning_rate
+    if config.lr_decay < 1.0:
+        lr = optax.cosine_decay_schedule(lr, max(config.n_iters, 1), alpha=config.lr_decay)
+    opt = optax.adam(lr)
 
     def step(carry, i):
         x, state, active = carry

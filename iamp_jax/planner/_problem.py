@@ -68,6 +68,11 @@ class PlannerConfig:
     n_iters: int = 100
     learning_rate: float = 0.05
     """Adam step on joint angles, rad."""
+    lr_decay: float = 1.0
+    """Final learning rate as a fraction of ``learning_rate`` (cosine decay over the
+    iterations; 1: constant). Adam's steps stay near the learning rate to the end, so at
+    waypoint spacings of 0.1 s or less a constant rate leaves accelerations of order
+    lr / dt^2; decaying it lets the last iterations settle inside tight limits."""
     window: tuple[int, int] | None = None
     """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""
     milestone_std: float = 0.6
@@ -113,6 +118,8 @@ class PlannerConfig:
             raise ValueError(f"n_waypoints must be >= 3, got {self.n_waypoints}.")
         if self.n_starts < 1 or self.n_iters < 0:
             raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
+        if not 0.0 < self.lr_decay <= 1.0:
+            raise ValueError(f"lr_decay must lie in (0, 1], got {self.lr_decay}.")
         if self.risk not in ("body", "pair"):
             raise ValueError(f"risk must be 'body' or 'pair', got {self.risk!r}.")
         if self.bound not in ("min", "volume"):

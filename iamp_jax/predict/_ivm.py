@@ -472,10 +472,16 @@ class IVM:
                     key = (float(s), float(lam))
                     scores[key] = scores.get(key, 0.0) + got
         if not scores:
-            raise ValueError(
-                "every validation fold lacks a class in its training part; pass sigma and "
-                "lam, fewer cv_folds, or more data per class."
+            # documented fallback: no fold can score (a class lives in one subject only)
+            sigma = self.sigma if self.sigma is not None else base
+            lam = self.lam if self.lam is not None else lams[len(lams) // 2]
+            warnings.warn(
+                "IVM: every validation fold lacks a class in its training part, so the "
+                f"bandwidth ({sigma:.3g}, the heuristic) and lam ({lam:g}, the middle of "
+                "lam_grid) were not validated; pass sigma and lam, or more data per class.",
+                stacklevel=3,
             )
+            return float(sigma), float(lam)
         self.selection_ = {k: dict(errors=int(v[0]), nll=float(v[1])) for k, v in scores.items()}
         if self.select_by == "nll":
             return min(scores, key=lambda k: scores[k][1])

@@ -105,7 +105,13 @@ class LoopConfig:
     """False: the "no prediction" baseline (the current sensed pose only)."""
     planner: planner.PlannerConfig = field(
         default_factory=lambda: planner.PlannerConfig(
-            n_waypoints=16, n_starts=8, n_iters=40, window=(0, 9), risk="pair", learning_rate=0.02
+            n_waypoints=16,
+            n_starts=8,
+            n_iters=40,
+            window=(0, 9),
+            risk="pair",
+            learning_rate=0.02,
+            lr_decay=0.05,
         )
     )
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
@@ -406,7 +412,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     # the committed motion or the plain min-jerk line, checked against the
                     # new prediction, may still do
                     line = np.asarray(_line(prob, pcfg)[0], np.float64)
-                    for cand in ([] if warm is None else [warm]) + [line]:
+                    reaches = warm is not None and np.max(np.abs(warm[-1] - phase["goal"])) < 1e-3
+                    for cand in ([warm] if reaches else []) + [line]:
                         if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible):
                             kept = cand
                             break
