@@ -23,6 +23,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import sim
+from .human import synthetic
 from .predict import IntentionPredictor
 
 __all__ = ["run_demo"]
@@ -139,18 +140,22 @@ def run_demo(
     cfg = _config(quick)
     cfg = dataclasses.replace(cfg, train_seed=seed)
     sc = sim.scenario("1x4")
-    stages = tqdm(total=5, desc="iamp demo", unit="stage")
     t0 = time.perf_counter()
-    if model is None:
-        pred, db = sim.train_predictor(sc, cfg)
-    else:
+    if model is not None:
         pred = IntentionPredictor.load(model)
         if len(pred.action_names_) != 4:
             raise ValueError(
                 f"{model} predicts {len(pred.action_names_)} actions; the demo's 1x4 task "
                 "needs a predictor of its 4 Take actions (train one with `iamp train`)."
             )
-        _, db = sim.train_predictor(sc, dataclasses.replace(cfg, train_subjects=2))
+    stages = tqdm(total=5, desc="iamp demo", unit="stage")
+    if model is None:
+        pred, db = sim.train_predictor(sc, cfg)
+    else:  # demonstrations for the policy's next-action frequencies only
+        db = synthetic.table_task(
+            sim._reproduce._task(sc), seed=seed, n_subjects=cfg.train_subjects,
+            demos_per_subject=cfg.train_demos,
+        )  # fmt: skip
     train_s = time.perf_counter() - t0
     stages.update()
     t0 = time.perf_counter()
@@ -199,6 +204,7 @@ def run_demo(
         f"(current pose only: {n['contacts']['mean']:.1f}); plan p50 "
         f"{p['plan_ms_p50']['mean']:.0f} ms; loop {p['realtime_factor']['mean']:.1f}x real time"
     )
-    print(f"predictor trained in {train_s:.0f} s, policy in {policy_s:.1f} s; video: {video}")
+    how = f"loaded from {model}" if model else f"trained in {train_s:.0f} s"
+    print(f"predictor {how}, policy trained in {policy_s:.1f} s; video: {video}")
     print(f"results and plots in {out}/: {', '.join(['results.json'] + files)}")
     return results
