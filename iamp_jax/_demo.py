@@ -153,7 +153,7 @@ def run_demo(
         pred, db = sim.train_predictor(sc, cfg)
     else:  # demonstrations for the policy's next-action frequencies only
         db = synthetic.table_task(
-            sim._reproduce._task(sc), seed=seed, n_subjects=cfg.train_subjects,
+            sc.task, seed=seed, n_subjects=cfg.train_subjects,
             demos_per_subject=cfg.train_demos,
         )  # fmt: skip
     train_s = time.perf_counter() - t0
@@ -162,14 +162,14 @@ def run_demo(
     table, _, _ = sim.train_policy(sc, db, cfg)
     policy_s = time.perf_counter() - t0
     stages.update()
-    ws = sim.workspace(sim._reproduce._task(sc), sc.robot)
+    ws = sim.workspace(sc.task, sc.robot)
     scene = sim.build_scene(ws)
-    order = sim._reproduce.tasks.TaskOrder.parse(sc.order, actions=ws.task.ids)
-    choose = sim._reproduce._chooser(table)
+    order = sc.task_order
+    choose = sim.policy_chooser(table)
     runs = {"pred": [], "nopred": []}
     episodes = {}
     for s in range(cfg.seeds):
-        subject = sim._reproduce.synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
+        subject = synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
         for arm, use in (("pred", True), ("nopred", False)):
             loop = dataclasses.replace(cfg.loop, delta=sc.delta, prediction=use)
             ep = sim.run_episode(ws, pred, order, subject=subject, scene=scene, choose=choose,
@@ -178,11 +178,7 @@ def run_demo(
             episodes.setdefault(arm, ep)
         stages.update(1 if s == cfg.seeds - 1 else 0)
     stages.update(1 - (cfg.seeds > 0))
-    row = dict(
-        name=sc.name, group=sc.group, arrangement=sc.arrangement, order=sc.order, delta=sc.delta,
-        robot=sc.robot, behaviour=sc.behaviour, paper=sc.paper, seeds=cfg.seeds, train_s=train_s,
-        pred=sim._reproduce._summary(runs["pred"]), nopred=sim._reproduce._summary(runs["nopred"]),
-    )  # fmt: skip
+    row = sim.table_row(sc, runs, seeds=cfg.seeds, train_s=train_s)
     files = _plots(out, episodes["pred"], episodes["nopred"], sc.delta, ws.task.fps)
     stages.update()
     video = _video(out, ws, episodes["pred"])

@@ -124,7 +124,7 @@ def trained():
     sc = sim.scenario("delta 0.99")
     pred, db = sim.train_predictor(sc, cfg)
     table, model, next_proba = sim.train_policy(sc, db, cfg)
-    ws = sim.workspace(sim._reproduce._task(sc), "iiwa14")
+    ws = sim.workspace(sc.task, "iiwa14")
     return dict(pred=pred, table=table, ws=ws, sc=sc, scene=sim.build_scene(ws))
 
 
@@ -132,8 +132,8 @@ def _episode(trained, seed, prediction=True, max_time=30.0):
     sc, ws = trained["sc"], trained["ws"]
     cfg = sim.LoopConfig(delta=sc.delta, prediction=prediction, max_time_s=max_time)
     subject = synthetic.draw_subject(ws.task, seed=10_000 + seed)
-    order = task.TaskOrder.parse(sc.order, actions=ws.task.ids)
-    choose = sim._reproduce._chooser(trained["table"])
+    order = sc.task_order
+    choose = sim.policy_chooser(trained["table"])
     return sim.run_episode(
         ws, trained["pred"], order, subject=subject, scene=trained["scene"], choose=choose,
         config=cfg, seed=seed,
@@ -164,6 +164,12 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert ep.metrics["compiles"] == 0
     assert ep.metrics["plan_steps"] > 5
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
+
+
+def test_run_episode_refuses_a_predictor_of_another_arrangement(trained):
+    ws8 = sim.workspace(synthetic.TableTaskConfig(arrangement="2x4"), "iiwa14")
+    with pytest.raises(ValueError, match="knows 4 actions but the 2x4 workspace has 8"):
+        sim.run_episode(ws8, trained["pred"], ws8.task.task_order, subject=synthetic.draw_subject())
 
 
 def test_loop_config_errors():

@@ -15,8 +15,11 @@ from ._render import offscreen_backend as offscreen_backend
 from ._render import write_gif as write_gif
 from ._reproduce import ReproduceConfig as ReproduceConfig
 from ._reproduce import format_table as format_table
+from ._reproduce import policy_chooser as policy_chooser
 from ._reproduce import reproduce as reproduce
 from ._reproduce import run_scenario as run_scenario
+from ._reproduce import summarize as summarize
+from ._reproduce import table_row as table_row
 from ._reproduce import train_policy as train_policy
 from ._reproduce import train_predictor as train_predictor
 from ._scenarios import SCENARIOS as SCENARIOS
@@ -59,6 +62,9 @@ __all__: list[str] = [
     "train_predictor",
     "train_policy",
     "format_table",
+    "policy_chooser",
+    "summarize",
+    "table_row",
     "Scene",
     "Table",
     "Contacts",

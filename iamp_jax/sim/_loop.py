@@ -249,6 +249,12 @@ def run_episode(
     """
     cfg = config or LoopConfig()
     task = ws.task
+    if len(predictor.action_names_) != len(task.ids):
+        raise ValueError(
+            f"the predictor knows {len(predictor.action_names_)} actions but the "
+            f"{task.arrangement} workspace has {len(task.ids)} objects; train it on this "
+            "arrangement (sim.train_predictor)."
+        )
     person = SimulatedPerson(task, subject, order, behaviour=behaviour, seed=seed)
     sensor = KinectSensor(task, subject, seed=seed)
     n_p = predictor.config_.features.n_p
@@ -604,7 +610,6 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
     held = _held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))
     mixed = spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor)
-    np.asarray(pred.mixture_mean())
     constant_velocity(obs[None].astype(np.float32), n_f, fps)
     q = np.asarray(ws.q_home)
     for hs in (held, mixed):

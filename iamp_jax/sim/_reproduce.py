@@ -36,6 +36,9 @@ __all__ = [
     "reproduce",
     "format_table",
     "next_start_proba",
+    "policy_chooser",
+    "summarize",
+    "table_row",
 ]
 
 _METRICS = (
@@ -79,15 +82,9 @@ class ReproduceConfig:
         return cls(**base)
 
 
-def _task(sc: Scenario) -> synthetic.TableTaskConfig:
-    ids = synthetic.ARRANGEMENTS[sc.arrangement]
-    order = tasks.TaskOrder.parse(sc.order, actions=ids)
-    return synthetic.TableTaskConfig(arrangement=sc.arrangement, order=str(order))
-
-
 def train_predictor(sc: Scenario, config: ReproduceConfig):
     """(predictor, database) trained on the row's arrangement and order."""
-    task = _task(sc)
+    task = sc.task
     db = synthetic.table_task(
         task, seed=config.train_seed, n_subjects=config.train_subjects,
         demos_per_subject=config.train_demos,
@@ -122,9 +119,8 @@ def train_policy(sc: Scenario, db, config: ReproduceConfig):
     """(QTable, TaskModel, next_proba) learned by Q-learning on the task simulator."""
     ids = synthetic.ARRANGEMENTS[sc.arrangement]
     model = tasks.TaskModel.from_order(
-        str(tasks.TaskOrder.parse(sc.order, actions=ids)),
-        actions=ids, human_actions=ids, robot_actions=ids,
-    )  # fmt: skip
+        str(sc.task_order), actions=ids, human_actions=ids, robot_actions=ids
+    )
     next_proba = next_start_proba(db, ids)
     sim = tasks.TaskSimulator(model, human_duration_s=3.0, robot_duration_s=6.0)
     table = tasks.q_learning(
@@ -134,7 +130,10 @@ def train_policy(sc: Scenario, db, config: ReproduceConfig):
     return table, model, next_proba
 
 
-def _chooser(table):
+def policy_chooser(table):
+    """``choose(p, options)`` for ``run_episode`` from a QTable: its greedy action when it is
+    one of the options, else the lowest option id."""
+
     def choose(p, options):
         try:
             a = table.policy(p)
@@ -152,16 +151,16 @@ def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=N
     pred, db = train_predictor(sc, config)
     train_s = time.perf_counter() - t0
     table, model, next_proba = train_policy(sc, db, config)
-    ws = workspace(_task(sc), sc.robot)
+    ws = workspace(sc.task, sc.robot)
     scene = build_scene(ws) if config.contacts else None
     loop = dataclasses.replace(config.loop, delta=sc.delta)
-    order = tasks.TaskOrder.parse(sc.order, actions=ws.task.ids)
+    order = sc.task_order
     arms: dict = {"pred": [], "nopred": []}
     for seed in range(config.seeds):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed, name=f"sim{seed}")
         for arm, use in (("pred", True), ("nopred", False)):
             ep = run_episode(
-                ws, pred, order, subject=subject, scene=scene, choose=_chooser(table),
+                ws, pred, order, subject=subject, scene=scene, choose=policy_chooser(table),
                 behaviour=sc.behaviour, config=dataclasses.replace(loop, prediction=use),
                 seed=seed,
             )  # fmt: skip
@@ -177,7 +176,8 @@ def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=N
     return dict(scenario=sc, arms=arms, train_s=train_s, fit_report=pred.fit_report_)
 
 
-def _summary(runs: list[dict]) -> dict:
+def summarize(runs: list[dict]) -> dict:
+    """Mean and std over episodes of every scalar metric (non-finite values left out)."""
     out = {}
     for k in _METRICS:
         vals = np.array([float(r[k]) for r in runs], np.float64)
@@ -187,6 +187,16 @@ def _summary(runs: list[dict]) -> dict:
             std=float(finite.std()) if finite.size else float("nan"),
         )
     return out
+
+
+def table_row(sc: Scenario, arms: dict, **extra) -> dict:
+    """One JSON-ready table row: the scenario, the paper's figures and ``summarize`` of
+    each arm's episodes (``arms = {"pred": [...], "nopred": [...]}``)."""
+    return dict(
+        name=sc.name, group=sc.group, arrangement=sc.arrangement, order=sc.order,
+        delta=sc.delta, robot=sc.robot, behaviour=sc.behaviour, paper=sc.paper,
+        pred=summarize(arms["pred"]), nopred=summarize(arms["nopred"]), **extra,
+    )  # fmt: skip
 
 
 def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool = True) -> list:
@@ -201,22 +211,7 @@ def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool =
     rows = []
     for sc in scenarios:
         res = run_scenario(sc, config, progress=bar)
-        rows.append(
-            dict(
-                name=sc.name,
-                group=sc.group,
-                arrangement=sc.arrangement,
-                order=sc.order,
-                delta=sc.delta,
-                robot=sc.robot,
-                behaviour=sc.behaviour,
-                paper=sc.paper,
-                seeds=config.seeds,
-                train_s=res["train_s"],
-                pred=_summary(res["arms"]["pred"]),
-                nopred=_summary(res["arms"]["nopred"]),
-            )  # fmt: skip
-        )
+        rows.append(table_row(sc, res["arms"], seeds=config.seeds, train_s=res["train_s"]))
     bar.close()
     return rows
 

@@ -12,6 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..human import synthetic
+from ..task import TaskOrder
+
 __all__ = ["Scenario", "TABLE1", "TABLE2", "scenario", "SCENARIOS"]
 
 
@@ -31,6 +34,16 @@ class Scenario:
     paper: dict = field(default_factory=dict, compare=False, hash=False)
     """The paper's figures: predict_ms, mhd_cm (None where it printed none),
     smooth_nopred, smooth_pred."""
+
+    @property
+    def task_order(self) -> TaskOrder:
+        """The row's order over the arrangement's object ids."""
+        return TaskOrder.parse(self.order, actions=synthetic.ARRANGEMENTS[self.arrangement])
+
+    @property
+    def task(self) -> synthetic.TableTaskConfig:
+        """The synthetic task of the row (arrangement and order)."""
+        return synthetic.TableTaskConfig(arrangement=self.arrangement, order=str(self.task_order))
 
 
 def _paper(predict_ms, mhd_cm, smooth_nopred, smooth_pred):
