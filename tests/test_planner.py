@@ -302,3 +302,56 @@ def test_window_sphere_obstacles_and_warm_start(problem):
     # a negative sphere radius: invalid input, never NaNs
     bad = p.replace(obstacle_spheres=p.obstacle_spheres.at[0, 3].set(-0.1))
     _assert_invalid_without_nans(iamp.plan(bad, config=cfg))
+
+
+def _numpy_basis(times):
+    """The oracle of ``smoothing_basis``: the acceleration operator written out."""
+    t = np.asarray(times, np.float64)
+    T = len(t)
+    dt = np.diff(t)
+    dtb = np.concatenate([dt[:1], dt, dt[-1:]])
+    V = np.zeros((T + 1, T))  # velocities with a zero start velocity and a stop at the goal
+    for i in range(T - 1):
+        V[i + 1, i + 1], V[i + 1, i] = 1 / dt[i], -1 / dt[i]
+    D = (V[1:] - V[:-1]) / (0.5 * (dtb[1:] + dtb[:-1]))[:, None]
+    D = D[:, 1:-1]  # start and goal fixed
+    B = np.linalg.inv(D.T @ D)
+    return B / np.abs(B).sum(1).max()
+
+
+def test_smoothing_basis_against_numpy():
+    times = np.concatenate([np.linspace(0, 0.75, 9), np.linspace(0.75, 2.0, 8)[1:]])
+    B = np.asarray(iamp.planner.smoothing_basis(jnp.asarray(times, jnp.float32)))
+    ref = _numpy_basis(times)
+    np.testing.assert_allclose(B, ref, atol=2e-3 * np.abs(ref).max())
+    # one unit step in every coordinate moves no waypoint by more than one unit
+    assert np.abs(B).sum(1).max() == pytest.approx(1.0, rel=1e-5)
+
+
+def test_covariant_update_is_smoother(problem):
+    """Adam in the smoothness metric's coordinates gives a feasible plan with lower mean
+    squared acceleration (eq. 12 on the waypoints) than plain Adam on the same problem."""
+    cov = dataclasses.replace(CFG, covariant=True)
+    with pytest.raises(ValueError, match="covariant"):
+        PlannerConfig(covariant=1)
+    out = {}
+    for name, cfg in (("plain", CFG), ("covariant", cov)):
+        res = iamp.plan(problem, config=cfg)
+        assert res.status_name == "ok" and float(res.max_bound) <= 0.05
+        _, a = derivatives(res.trajectory, problem.times, problem.qd_start)
+        out[name] = float(jnp.mean(jnp.sum(a**2, -1)))
+    assert out["covariant"] < 0.8 * out["plain"], out
+
+
+def test_seeds_leave_with_the_start_velocity(problem):
+    """Every seed but the warm start leaves q_start with velocity qd_start (a replan in
+    motion does not begin with a jump) and stops at the goal."""
+    qd = jnp.linspace(-0.5, 0.5, problem.q_start.shape[0])
+    p = problem.replace(qd_start=qd)
+    seeds = np.asarray(initial_trajectories(p, CFG), np.float64)
+    t = np.asarray(p.times, np.float64)
+    v0 = (seeds[:, 1] - seeds[:, 0]) / (t[1] - t[0])
+    vT = (seeds[:, -1] - seeds[:, -2]) / (t[-1] - t[-2])
+    scale = np.abs(np.asarray(p.q_goal) - np.asarray(p.q_start)).max() / (t[-1] - t[0])
+    assert np.max(np.abs(v0 - np.asarray(qd))) < 0.15 * np.abs(qd).max() + 0.3 * scale
+    assert np.max(np.abs(vT)) < 0.3 * scale

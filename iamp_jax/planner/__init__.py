@@ -27,6 +27,7 @@ from ._human import static_human as static_human
 from ._montecarlo import monte_carlo_collision as monte_carlo_collision
 from ._plan import initial_trajectories as initial_trajectories
 from ._plan import plan as plan
+from ._plan import smoothing_basis as smoothing_basis
 from ._problem import INFEASIBLE as INFEASIBLE
 from ._problem import INVALID_INPUT as INVALID_INPUT
 from ._problem import OK as OK
@@ -59,6 +60,7 @@ __all__ = [
     "monte_carlo_collision",
     "plan",
     "initial_trajectories",
+    "smoothing_basis",
     "hold_if_infeasible",
     "brake",
     "Fallback",

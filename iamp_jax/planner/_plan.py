@@ -26,9 +26,9 @@ from jax.sharding import PartitionSpec as P
 from ..kernels import cov_factors
 from ._costs import human_factors, screen_merged, select_pairs, trajectory_cost
 from ._problem import INFEASIBLE, INVALID_INPUT, OK, PlannerConfig, PlanningProblem, PlanResult
-from ._verify import moving_index, verify
+from ._verify import derivatives, moving_index, verify
 
-__all__ = ["plan", "initial_trajectories", "input_valid"]
+__all__ = ["plan", "initial_trajectories", "input_valid", "smoothing_basis"]
 
 DEFAULT_CONFIG = PlannerConfig()
 
@@ -38,18 +38,24 @@ def _min_jerk(tau):
 
 
 def initial_trajectories(problem: PlanningProblem, config: PlannerConfig):
-    """(n_starts, T, dof) seeds: straight line, warm start, random milestones."""
+    """(n_starts, T, dof) seeds: straight line, warm start, random milestones (each but
+    the warm start leaves q_start with velocity qd_start and stops at q_goal)."""
     q0, qg, t = problem.q_start, problem.q_goal, problem.times
     lo, hi = problem.robot.q_limits[:, 0], problem.robot.q_limits[:, 1]
-    s = _min_jerk((t - t[0]) / (t[-1] - t[0]))[:, None]  # (T, 1)
-    line = q0 + s * (qg - q0)
+    duration = t[-1] - t[0]
+    tau = ((t - t[0]) / duration)[:, None]  # (T, 1)
+    s = _min_jerk(tau)
+    # a cubic Hermite term carries the start velocity (zero at both ends, slope qd_start
+    # at the start), so that a replan mid-motion does not begin with a velocity jump
+    carry = duration * tau * (1 - tau) ** 2 * problem.qd_start
+    line = jnp.clip(q0 + s * (qg - q0) + carry, lo, hi)
     K = config.n_starts
     mid = 0.5 * (q0 + qg)
     span = jnp.minimum(hi - lo, 2 * jnp.pi)
     noise = jax.random.normal(problem.key, (K, q0.shape[0]), q0.dtype)
     milestone = jnp.clip(mid + config.milestone_std * noise * span / (2 * jnp.pi), lo, hi)
     ctrl = 2 * milestone - mid  # quadratic Bezier through the milestone at s = 1/2
-    curves = (1 - s) ** 2 * q0 + 2 * s * (1 - s) * ctrl[:, None] + s**2 * qg  # (K, T, dof)
+    curves = (1 - s) ** 2 * q0 + 2 * s * (1 - s) * ctrl[:, None] + s**2 * qg + carry
     curves = jnp.clip(curves, lo, hi)
     curves = curves.at[0].set(line)
     if K > 1:
@@ -90,6 +96,24 @@ def input_valid(problem: PlanningProblem):
     return finite & inside & spd & delta_ok & weights_ok & times_ok & radii_ok & boxes_ok & costs_ok
 
 
+def smoothing_basis(times):
+    """(T-2, T-2) B = A^-1 with A = D^T D, D (T, T-2) the map from the interior waypoints
+    to the finite-difference accelerations (``derivatives``, start and goal fixed) on the
+    grid ``times`` (T,), scaled so that its largest absolute row sum is 1 (a unit step in
+    every coordinate moves no waypoint by more than one unit). Column j is the smoothest
+    displacement that moves waypoint j: a bump over the whole trajectory."""
+    T = times.shape[0]
+
+    def acc(x):  # (T-2,) one joint's interior waypoints -> (T,) accelerations
+        q = jnp.concatenate([jnp.zeros(1, x.dtype), x, jnp.zeros(1, x.dtype)])[:, None]
+        return derivatives(q, times, jnp.zeros(1, x.dtype))[1][:, 0]
+
+    D = jax.jacfwd(acc)(jnp.zeros(T - 2, times.dtype))
+    A = D.T @ D
+    B = jnp.linalg.inv(A + 1e-9 * jnp.trace(A) * jnp.eye(T - 2, dtype=A.dtype))
+    return B / jnp.max(jnp.sum(jnp.abs(B), axis=1))
+
+
 def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,) and the ``verify`` checks of each."""
@@ -97,6 +121,14 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
 
     def full(x):
         return jnp.concatenate([prob.q_start[None], x, prob.q_goal[None]])
+
+    if config.covariant:  # decision variables z: x = x0 + B z (``smoothing_basis``)
+        B = smoothing_basis(prob.times)
+        to_x = lambda z, x0: jnp.clip(x0 + B @ z, lo, hi)  # noqa: E731
+        z0 = jnp.zeros_like(x0)
+    else:
+        to_x = lambda z, x0: z  # noqa: E731
+        z0 = x0
 
     win = config.window_slice
     means_w = prob.human.means[:, win]
@@ -112,25 +144,33 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
     def cost(x, active):
         return trajectory_cost(full(x), prob, config, active)[0]
 
-    grad = jax.vmap(jax.value_and_grad(cost))
+    def cost_z(z, anchor, active):
+        return cost(to_x(z, anchor), active)
+
+    grad = jax.vmap(jax.value_and_grad(cost_z))
+    xs = jax.vmap(to_x)
     lr = config.learning_rate
     if config.lr_decay < 1.0:
         lr = optax.cosine_decay_schedule(lr, max(config.n_iters, 1), alpha=config.lr_decay)
     opt = optax.adam(lr)
 
     def step(carry, i):
-        x, state, active = carry
+        z, state, active = carry
         active = jax.lax.cond(
-            i % config.reselect_every == 0, lambda: jax.vmap(select)(x), lambda: active
-        )
-        c, g = grad(x, active)
+            i % config.reselect_every == 0, lambda: jax.vmap(select)(xs(z, x0)),
+            lambda: active,
+        )  # fmt: skip
+        c, g = grad(z, x0, active)
         g = jnp.nan_to_num(g)
-        upd, state = opt.update(g, state, x)
-        x = jnp.clip(optax.apply_updates(x, upd), lo, hi)
-        return (x, state, active), jnp.min(c)
+        upd, state = opt.update(g, state, z)
+        z = optax.apply_updates(z, upd)
+        if not config.covariant:
+            z = jnp.clip(z, lo, hi)
+        return (z, state, active), jnp.min(c)
 
     active0 = jax.vmap(select)(x0)
-    (x, _, _), _ = jax.lax.scan(step, (x0, opt.init(x0), active0), jnp.arange(config.n_iters))
+    (z, _, _), _ = jax.lax.scan(step, (z0, opt.init(z0), active0), jnp.arange(config.n_iters))
+    x = xs(z, x0)
     trajs = jax.vmap(full)(x)
     costs = jax.vmap(cost)(x, jax.vmap(select)(x))
     checks = jax.vmap(lambda q: verify(q, prob, config))(trajs)

@@ -73,6 +73,14 @@ class PlannerConfig:
     iterations; 1: constant). Adam's steps stay near the learning rate to the end, so at
     waypoint spacings of 0.1 s or less a constant rate leaves accelerations of order
     lr / dt^2; decaying it lets the last iterations settle inside tight limits."""
+    covariant: bool = False
+    """Take Adam's steps in the coordinates of the smoothness metric (CHOMP's covariant
+    update): the interior waypoints are x0 + B z, optimised over z, with B = A^-1 (A the
+    metric of the finite-difference accelerations on the problem's time grid,
+    ``smoothing_basis``), so that a step moves smooth bumps instead of single waypoints.
+    Plain Adam moves every waypoint by about the learning rate whatever its gradient,
+    which leaves zig-zags of order lr / dt^2 in the accelerations. The steps in z are
+    smaller per waypoint than plain steps of the same rate: use a larger rate (0.1-0.2)."""
     window: tuple[int, int] | None = None
     """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""
     milestone_std: float = 0.6
@@ -118,6 +126,8 @@ class PlannerConfig:
             raise ValueError(f"n_waypoints must be >= 3, got {self.n_waypoints}.")
         if self.n_starts < 1 or self.n_iters < 0:
             raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
+        if not isinstance(self.covariant, bool):
+            raise ValueError(f"covariant must be True or False, got {self.covariant!r}.")
         if not 0.0 < self.lr_decay <= 1.0:
             raise ValueError(f"lr_decay must lie in (0, 1], got {self.lr_decay}.")
         if self.risk not in ("body", "pair"):
