@@ -1,8 +1,8 @@
 """Command-line interface.
 
 - ``iamp demo [--quick] [--out DIR] [--model MODEL]``: the main job (``_demo``).
-- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--json FILE]``: the paper's tables,
-  ours beside theirs.
+- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--position] [--json FILE]``:
+  the paper's tables, ours beside theirs.
 - ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 """
@@ -39,6 +39,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, help="episodes per row and arm")
     r.add_argument("--rows", nargs="*", help="only these rows (scenario names)")
     r.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    r.add_argument(
+        "--position", action="store_true",
+        help="execute with MuJoCo position actuators instead of kinematic playback",
+    )  # fmt: skip
     t = sub.add_parser("train", help="train a predictor from demonstration files")
     t.add_argument("data", nargs="+", help=".npz, .csv (KINECT_UPPER_10 columns) or Kinect .txt")
     t.add_argument("--out", required=True, metavar="MODEL", help="where to save (.npz)")
@@ -78,6 +82,8 @@ def _reproduce(args) -> int:
     cfg = sim.ReproduceConfig.quick() if args.quick else sim.ReproduceConfig()
     if args.seeds:
         cfg = dataclasses.replace(cfg, seeds=args.seeds)
+    if args.position:
+        cfg = dataclasses.replace(cfg, execution="position")
     out = sim.reproduce(rows, cfg)
     print(sim.format_table(out))
     if args.json:

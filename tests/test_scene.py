@@ -211,6 +211,24 @@ def test_position_mode_tracks_the_target():
     np.testing.assert_allclose(scene.step_to(np.zeros(7), 50), 0.0, atol=1e-3)
 
 
+def test_velocity_feed_forward_removes_the_lag():
+    """A ramp of 1 rad/s on every joint: the plain position command lags by about
+    kv / kp x 1 rad/s; with the velocity feed-forward the lag is a fraction of that."""
+    lags = {}
+    for ff in (False, True):
+        scene = sim.Scene.build("iiwa14", mode="position", timestep=0.002)
+        scene.set_robot(np.zeros(7))
+        qd = np.full(7, 0.5)
+        for k in range(1, 301):  # 0.6 s
+            ref = qd * k * 0.002
+            q = scene.step_to(ref, 1, qd_target=qd if ff else None)
+        lags[ff] = float(np.max(np.abs(q - ref)))
+    assert lags[False] > 0.02  # kv / kp = 0.1 s at 0.5 rad/s
+    assert lags[True] < 0.25 * lags[False], lags
+    with pytest.raises(ValueError, match="qd_target must have shape"):
+        scene.step_to(np.zeros(7), 1, qd_target=np.zeros(3))
+
+
 def test_render_and_gif(scene, tmp_path):
     try:
         sim.check_offscreen()

@@ -166,6 +166,24 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
 
 
+def test_closed_loop_with_position_control(trained):
+    """MuJoCo's actuators execute the track: the executed motion is MuJoCo's, within a
+    few centiradians of the committed track, and nothing compiles in the loop."""
+    sc, ws = trained["sc"], trained["ws"]
+    scene = sim.build_scene(ws, mode="position")
+    cfg = sim.LoopConfig(delta=sc.delta, prediction=False, max_time_s=8.0)
+    subject = synthetic.draw_subject(ws.task, seed=10_002)
+    ep = sim.run_episode(
+        ws, trained["pred"], sc.task_order, subject=subject, scene=scene, config=cfg, seed=2
+    )
+    m = ep.metrics
+    assert m["compiles"] == 0 and m["contacts"] == 0 and m["plan_steps"] > 3
+    assert 1e-4 < m["tracking_error_rad"] < 0.1
+    assert np.isfinite(m["smoothness"])
+    with pytest.raises(ValueError, match="execution must be"):
+        sim.ReproduceConfig(execution="torque")
+
+
 def test_run_episode_refuses_a_predictor_of_another_arrangement(trained):
     ws8 = sim.workspace(synthetic.TableTaskConfig(arrangement="2x4"), "iiwa14")
     with pytest.raises(ValueError, match="knows 4 actions but the 2x4 workspace has 8"):

@@ -19,9 +19,12 @@ start of step k (time t):
    ``min_move_s``). If no start is feasible, ``planner.hold_if_infeasible`` brakes, the
    step counts as delay, and the move ends later.
 4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the linear
-   interpolation ``verify`` certifies) while MuJoCo gives the ground truth at
-   ``physics_dt``: robot-human contacts and the minimum robot-human distance, between
-   replanning steps too. The person advances with the scene and reacts to deliveries.
+   interpolation ``verify`` certifies), or, with a scene built with ``mode="position"``,
+   by MuJoCo's position actuators tracking it (gravity compensated), while MuJoCo gives
+   the ground truth at ``physics_dt``: robot-human contacts and the minimum robot-human
+   distance, between replanning steps too. The person advances with the scene and reacts
+   to deliveries. Plans start from the committed track (the controller's reference), and
+   every figure (smoothness, contacts, distance) is measured on the executed motion.
 
 When the robot is idle the task planner picks the next ``Fetch_i`` (pick above the
 object, grasp, place above its target, release); each fetch's measured delay is returned
@@ -230,7 +233,8 @@ def run_episode(
         prediction arm; the no-prediction arm uses it only for the MHD figure).
       order: the person's partial-order task.
       subject: the simulated person (``synthetic.draw_subject`` with an unseen seed).
-      scene: an ``iamp_jax.sim.Scene`` for the ground truth (None: no contact checks).
+      scene: an ``iamp_jax.sim.Scene`` for the ground truth (None: no contact checks);
+        built with ``mode="position"``, its actuators execute the motion.
       choose: ``choose(progress_state, options) -> object id`` (the task policy; progress
         state = human counts then robot counts, as ``task.TaskModel``); default: the
         lowest id not yet fetched.
@@ -248,7 +252,9 @@ def run_episode(
       ``min_distance_m``, ``ok_fraction`` (planning steps with status ok),
       ``unsafe_brakes`` (steps where even braking failed the check), ``escapes`` (of those,
       steps that took the least risky plan instead), ``compiles`` (during the episode),
-      ``realtime_factor`` (simulated / wall seconds), ``finished``.
+      ``realtime_factor`` (simulated / wall seconds), ``tracking_error_rad`` (largest
+      joint deviation of the executed motion from the committed track: 0 in kinematic
+      playback), ``finished``.
     """
     cfg = config or LoopConfig()
     task = ws.task
@@ -302,6 +308,11 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     bin_pos = {a: np.array([task.person_x + 0.05, (-0.45 if ws.targets[i][1] < 0 else 0.45), 0.0])
                for i, a in enumerate(ids)}  # fmt: skip
     fetch_rec = None
+    position = scene is not None and scene.mode == "position"
+    if scene is not None:
+        scene.set_robot(ws.q_home)
+    n_sub = max(1, int(round(cfg.physics_dt / scene.model.opt.timestep))) if position else 0
+    q_phys, t_phys = [ws.q_home.astype(np.float64)], [0.0]  # executed motion (position mode)
     bar = tqdm(total=int(cfg.max_time_s), unit="sim s", disable=not progress, leave=False)
     t = 0.0
     k_sensed = -1
@@ -458,6 +469,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         # ---- execute [t, t_next] with MuJoCo ground truth ------------------------------
         phys = t + cfg.physics_dt * (np.arange(int(round(dt / cfg.physics_dt))) + 1)
         qs = track(phys)
+        qds = np.stack([track.velocity(x) for x in phys]) if position else None
         flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))
         delivering = phase is not None and phase.get("what") == "place"
         for n, tau in enumerate(phys):
@@ -478,10 +490,15 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 pos = object_positions(tau)
                 if attached is not None:
                     pos[ids.index(attached)] = flanges[n] - np.array([0, 0, ws.approach - 0.025])
-                scene.set_robot(qs[n])
                 scene.set_human(person.pose(tau))
                 scene.set_objects(pos)
-                scene.forward()
+                if position:  # the actuators track the committed track
+                    q_phys.append(scene.step_to(qs[n], n_sub, qd_target=qds[n]))
+                    t_phys.append(tau)
+                    scene.forward()
+                else:
+                    scene.set_robot(qs[n])
+                    scene.forward()
                 c = scene.contacts()
                 if c.n_human > 0:
                     contact_t.append(tau)
@@ -496,7 +513,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     wall = time.perf_counter() - wall0
     n_compiles = compiles.count  # the metrics below compile their own small ops
     sample_t = np.arange(0.0, t + 1e-9, cfg.smooth_dt)
-    q_exec = track(sample_t)
+    q_ref = track(sample_t)
+    if position:  # the executed motion is MuJoCo's, sampled at smooth_dt
+        q_phys, t_phys = np.asarray(q_phys), np.asarray(t_phys)
+        q_exec = np.stack([np.interp(sample_t, t_phys, q_phys[:, j]) for j in range(robot.dof)], 1)
+    else:
+        q_exec = q_ref
     contact_t = np.asarray(contact_t)
     dist_t = np.asarray(dist_t)
     n_events = int(np.sum(np.diff(contact_t) > 1.5 * cfg.physics_dt) + 1) if contact_t.size else 0
@@ -540,6 +562,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         escapes=escapes,
         compiles=int(n_compiles),
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
+        tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),
         finished=bool(person.completion_time() is not None and len(fetched) == A),
         fetch_order=[int(f["action"]) for f in fetches],
         person_order=[int(a) for a in person.done_actions],

@@ -45,7 +45,7 @@ _METRICS = (
     "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "predict_ms_p50", "predict_ms_p99",
     "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
     "contact_s", "contact_step_fraction", "min_distance_m", "ok_fraction", "unsafe_brakes",
-    "escapes", "compiles", "realtime_factor", "finished",
+    "escapes", "compiles", "realtime_factor", "tracking_error_rad", "finished",
 )  # fmt: skip
 
 
@@ -64,6 +64,17 @@ class ReproduceConfig:
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     contacts: bool = True
     """Ground truth from MuJoCo (False: no scene, no contact figures)."""
+    execution: str = "kinematic"
+    """How the robot executes its track: "kinematic" playback or MuJoCo "position"
+    actuators (``Scene.build(mode=...)``)."""
+
+    def __post_init__(self):
+        if self.execution not in ("kinematic", "position"):
+            raise ValueError(
+                f"execution must be 'kinematic' or 'position', got {self.execution!r}."
+            )
+        if self.execution == "position" and not self.contacts:
+            raise ValueError("execution='position' needs the MuJoCo scene (contacts=True).")
 
     @classmethod
     def quick(cls, **overrides) -> ReproduceConfig:
@@ -152,7 +163,7 @@ def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=N
     train_s = time.perf_counter() - t0
     table, model, next_proba = train_policy(sc, db, config)
     ws = workspace(sc.task, sc.robot)
-    scene = build_scene(ws) if config.contacts else None
+    scene = build_scene(ws, mode=config.execution) if config.contacts else None
     loop = dataclasses.replace(config.loop, delta=sc.delta)
     order = sc.task_order
     arms: dict = {"pred": [], "nopred": []}

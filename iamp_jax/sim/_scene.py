@@ -647,15 +647,19 @@ class Scene:
         if self._dirty:
             self.forward()
 
-    def step_to(self, q_target, n_steps: int = 1) -> np.ndarray:
+    def step_to(self, q_target, n_steps: int = 1, qd_target=None) -> np.ndarray:
         """Advance the physics ``n_steps`` time steps towards q_target (``mode="position"``).
 
         The position actuators track q_target (clipped to the joint limits); the person
-        and the objects stay where they are.
+        and the objects stay where they are. With ``qd_target`` the command becomes
+        ``q_target + (kv / kp) qd_target``, so that the actuator's torque is the PD law
+        ``kp (q_target - q) + kv (qd_target - qd)`` (velocity feed-forward: no lag behind
+        a moving reference).
 
         Args:
           q_target: (dof,) target joint angles, rad.
           n_steps: number of ``timestep`` steps.
+          qd_target: (dof,) target joint velocities, rad/s (None: 0).
 
         Returns:
           (dof,) joint angles after the steps, rad.
@@ -668,6 +672,11 @@ class Scene:
         q_target = self._check_q(q_target, "q_target")
         if int(n_steps) != n_steps or n_steps < 0:
             raise ValueError(f"n_steps must be a non-negative integer, got {n_steps}.")
+        if qd_target is not None:
+            qd_target = self._check_q(qd_target, "qd_target")
+            kp = self.model.actuator_gainprm[:, 0]
+            kv = -self.model.actuator_biasprm[:, 2]
+            q_target = q_target + kv / kp * qd_target
         self.data.ctrl[:] = q_target
         if n_steps:
             mujoco.mj_step(self.model, self.data, nstep=int(n_steps))
