@@ -17,6 +17,8 @@ for row in rows:
         assert m["compiles"]["mean"] == 0, (row["name"], arm, "compiled in the loop")
     if row["delta"] >= 0.99:
         assert row["pred"]["contacts"]["mean"] == 0, (row["name"], "contact at delta 0.99")
-    print(f"{row['name']}: smoothness {row['nopred']['smoothness']['mean']:.2f} / "
-          f"{row['pred']['smoothness']['mean']:.2f}, contacts {row['pred']['contacts']['mean']}")
+    print(
+        f"{row['name']}: smoothness {row['nopred']['smoothness']['mean']:.2f} / "
+        f"{row['pred']['smoothness']['mean']:.2f}, contacts {row['pred']['contacts']['mean']}"
+    )
 print(f"reproduce check ok: {len(rows)} rows")
