@@ -355,3 +355,26 @@ def test_seeds_leave_with_the_start_velocity(problem):
     scale = np.abs(np.asarray(p.q_goal) - np.asarray(p.q_start)).max() / (t[-1] - t[0])
     assert np.max(np.abs(v0 - np.asarray(qd))) < 0.15 * np.abs(qd).max() + 0.3 * scale
     assert np.max(np.abs(vT)) < 0.3 * scale
+
+
+def test_tuning_sweeps_without_recompiling(problem):
+    """The float hyperparameters are traced (PlannerTuning): a sweep over the learning rate
+    and the margins runs on one compiled program, the default tuning equals the config's
+    values, and a different tuning changes the result."""
+    from iamp_jax.planner import PlannerTuning
+
+    fn = jax.jit(iamp.planner.plan, static_argnames="config")
+    base = fn(problem, config=CFG, tuning=PlannerTuning.create(CFG))
+    n = fn._cache_size()
+    same = iamp.plan(problem, config=CFG)
+    np.testing.assert_allclose(np.asarray(base.trajectory), np.asarray(same.trajectory), atol=1e-5)
+    outs = []
+    for lr, margin in ((0.02, 0.5), (0.1, 1.0)):
+        t = PlannerTuning.create(CFG, learning_rate=lr, human_log_margin=margin, static_margin=0.03)
+        outs.append(fn(problem, config=CFG, tuning=t))
+    assert fn._cache_size() == n  # no recompilation
+    assert not np.allclose(np.asarray(outs[0].trajectory), np.asarray(outs[1].trajectory))
+    with pytest.raises(ValueError, match="unknown tuning fields"):
+        PlannerTuning.create(CFG, n_iters=3)
+    with pytest.raises(ValueError, match="must be finite"):
+        PlannerTuning.create(CFG, learning_rate=float("nan"))

@@ -34,6 +34,7 @@ from ._problem import OK as OK
 from ._problem import STATUS_NAMES as STATUS_NAMES
 from ._problem import CostWeights as CostWeights
 from ._problem import PlannerConfig as PlannerConfig
+from ._problem import PlannerTuning as PlannerTuning
 from ._problem import PlanningProblem as PlanningProblem
 from ._problem import PlanResult as PlanResult
 from ._problem import no_human as no_human
@@ -49,6 +50,7 @@ from ._verify import verify as verify
 __all__ = [
     "PlanningProblem",
     "PlannerConfig",
+    "PlannerTuning",
     "PlanResult",
     "CostWeights",
     "HumanSpheres",

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from ..kernels import CovFactors
-from ._problem import PlannerConfig, PlanningProblem
+from ._problem import PlannerConfig, PlannerTuning, PlanningProblem
 from ._verify import (
     derivatives,
     log_peak,
@@ -135,20 +135,25 @@ def exact_pairs(problem: PlanningProblem, spheres_w, pairs: PairData, config, it
     return mix, depth
 
 
-def trajectory_cost(q, problem: PlanningProblem, config: PlannerConfig, pairs: PairData):
+def trajectory_cost(
+    q, problem: PlanningProblem, config: PlannerConfig, pairs: PairData, tuning=None
+):
     """Total cost () and its terms (dict of ()) of one trajectory q (T, dof).
 
     ``pairs`` (from ``select_pairs``) are the robot-human pairs per window waypoint whose
     exact bound enters the dynamic term. With ``risk="body"`` the hinge acts on the sum of
     their mixture bounds per waypoint (the union bound), with ``"pair"`` on each pair.
+    ``tuning`` (``PlannerTuning``; None: the config's values) gives the margins and the
+    limit fraction.
     """
+    tuning = tuning or PlannerTuning.create(config)
     w = problem.weights
     rob = problem.robot
     v, a = derivatives(q, problem.times, problem.qd_start)
     terms = {}
     terms["acceleration"] = w.acceleration * jnp.mean(jnp.sum(a**2, -1))
     terms["velocity"] = w.velocity * jnp.mean(jnp.sum(v**2, -1))
-    u = config.limit_fraction
+    u = tuning.limit_fraction
     lim = (
         jnp.sum(jnp.maximum(jnp.abs(v) / rob.v_limits - u, 0.0) ** 2)
         + jnp.sum(jnp.maximum(jnp.abs(a) / rob.a_limits - u, 0.0) ** 2)
@@ -159,15 +164,15 @@ def trajectory_cost(q, problem: PlanningProblem, config: PlannerConfig, pairs: P
     S = jax.vmap(rob.spheres)(q)  # (T, S, 4)
     Sm = S[:, moving_index(rob)]
     d = static_distances(problem, Sm)
-    terms["static"] = w.static * jnp.sum(jnp.maximum(config.static_margin - d, 0.0) ** 2)
+    terms["static"] = w.static * jnp.sum(jnp.maximum(tuning.static_margin - d, 0.0) ** 2)
     ds = rob.self_distances(S)
     terms["self_collision"] = w.self_collision * jnp.sum(
-        jnp.maximum(config.self_margin - ds, 0.0) ** 2
+        jnp.maximum(tuning.self_margin - ds, 0.0) ** 2
     )
     mix, depth = exact_pairs(problem, Sm[config.window_slice], pairs, config, config.bound_iters)
     if config.risk == "body":
         mix = jax.nn.logsumexp(mix, axis=-1)  # (Tw,) union over the selected pairs
-    thr = jnp.log1p(-problem.delta) - config.human_log_margin
+    thr = jnp.log1p(-problem.delta) - tuning.human_log_margin
     excess = jnp.maximum(jnp.minimum(mix, 50.0) - thr, 0.0)
     scale = jnp.sum(problem.human.weights) > 0  # no person: no term
     terms["human"] = scale * w.human * (jnp.sum(excess**2) + jnp.sum(depth) / 1e-4)

@@ -25,7 +25,15 @@ from jax.sharding import PartitionSpec as P
 
 from ..kernels import cov_factors
 from ._costs import human_factors, screen_merged, select_pairs, trajectory_cost
-from ._problem import INFEASIBLE, INVALID_INPUT, OK, PlannerConfig, PlanningProblem, PlanResult
+from ._problem import (
+    INFEASIBLE,
+    INVALID_INPUT,
+    OK,
+    PlannerConfig,
+    PlannerTuning,
+    PlanningProblem,
+    PlanResult,
+)
 from ._verify import derivatives, moving_index, verify
 
 __all__ = ["plan", "initial_trajectories", "input_valid", "smoothing_basis"]
@@ -37,9 +45,12 @@ def _min_jerk(tau):
     return tau**3 * (10 - 15 * tau + 6 * tau**2)
 
 
-def initial_trajectories(problem: PlanningProblem, config: PlannerConfig):
+def initial_trajectories(
+    problem: PlanningProblem, config: PlannerConfig, tuning: PlannerTuning | None = None
+):
     """(n_starts, T, dof) seeds: straight line, warm start, random milestones (each but
     the warm start leaves q_start with velocity qd_start and stops at q_goal)."""
+    tuning = tuning or PlannerTuning.create(config)
     q0, qg, t = problem.q_start, problem.q_goal, problem.times
     lo, hi = problem.robot.q_limits[:, 0], problem.robot.q_limits[:, 1]
     duration = t[-1] - t[0]
@@ -53,7 +64,7 @@ def initial_trajectories(problem: PlanningProblem, config: PlannerConfig):
     mid = 0.5 * (q0 + qg)
     span = jnp.minimum(hi - lo, 2 * jnp.pi)
     noise = jax.random.normal(problem.key, (K, q0.shape[0]), q0.dtype)
-    milestone = jnp.clip(mid + config.milestone_std * noise * span / (2 * jnp.pi), lo, hi)
+    milestone = jnp.clip(mid + tuning.milestone_std * noise * span / (2 * jnp.pi), lo, hi)
     ctrl = 2 * milestone - mid  # quadratic Bezier through the milestone at s = 1/2
     curves = (1 - s) ** 2 * q0 + 2 * s * (1 - s) * ctrl[:, None] + s**2 * qg + carry
     curves = jnp.clip(curves, lo, hi)
@@ -114,7 +125,7 @@ def smoothing_basis(times):
     return B / jnp.max(jnp.sum(jnp.abs(B), axis=1))
 
 
-def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
+def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConfig):
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,) and the ``verify`` checks of each."""
     lo, hi = prob.robot.q_limits[:, 0], prob.robot.q_limits[:, 1]
@@ -142,17 +153,21 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
         return select_pairs(prob, screen, means_w, factors, k)
 
     def cost(x, active):
-        return trajectory_cost(full(x), prob, config, active)[0]
+        return trajectory_cost(full(x), prob, config, active, tuning)[0]
 
     def cost_z(z, anchor, active):
         return cost(to_x(z, anchor), active)
 
     grad = jax.vmap(jax.value_and_grad(cost_z))
     xs = jax.vmap(to_x)
-    lr = config.learning_rate
-    if config.lr_decay < 1.0:
-        lr = optax.cosine_decay_schedule(lr, max(config.n_iters, 1), alpha=config.lr_decay)
-    opt = optax.adam(lr)
+    opt = optax.scale_by_adam()  # the step size is traced (``PlannerTuning``)
+
+    def rate(i):  # optax.cosine_decay_schedule with a traced initial value
+        if config.lr_decay >= 1.0:
+            return tuning.learning_rate
+        n = max(config.n_iters, 1)
+        cos = 0.5 * (1 + jnp.cos(jnp.pi * jnp.minimum(i, n) / n))
+        return tuning.learning_rate * ((1 - config.lr_decay) * cos + config.lr_decay)
 
     def step(carry, i):
         z, state, active = carry
@@ -163,7 +178,7 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
         c, g = grad(z, x0, active)
         g = jnp.nan_to_num(g)
         upd, state = opt.update(g, state, z)
-        z = optax.apply_updates(z, upd)
+        z = z - rate(i) * upd
         if not config.covariant:
             z = jnp.clip(z, lo, hi)
         return (z, state, active), jnp.min(c)
@@ -177,7 +192,11 @@ def _optimise(prob: PlanningProblem, factors, x0, *, config: PlannerConfig):
     return trajs, costs, checks
 
 
-def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> PlanResult:
+def plan(
+    problem: PlanningProblem,
+    config: PlannerConfig = DEFAULT_CONFIG,
+    tuning: PlannerTuning | None = None,
+) -> PlanResult:
     """Plan a trajectory from ``problem.q_start`` to ``problem.q_goal``.
 
     Jit it with ``config`` static (``iamp.plan`` is ``jax.jit(plan, static_argnames="config")``).
@@ -185,6 +204,8 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
     Args:
       problem: the query (traced).
       config: shapes and optimiser settings (static).
+      tuning: the float hyperparameters as traced leaves (``PlannerTuning``; None: the
+        config's values). A new tuning does not recompile.
 
     Returns:
       PlanResult: the best feasible start's trajectory (T, dof), or the least-violating
@@ -235,7 +256,8 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
         ),
     )
     factors = human_factors(prob, config)
-    x0 = initial_trajectories(prob, config)[:, 1:-1]  # decision variables: interior waypoints
+    tuning = tuning or PlannerTuning.create(config)
+    x0 = initial_trajectories(prob, config, tuning)[:, 1:-1]  # the interior waypoints
     devices = jax.devices()
     if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
         # DESIGN.md 5.11: starts are independent, so they shard over devices with no
@@ -244,12 +266,12 @@ def plan(problem: PlanningProblem, config: PlannerConfig = DEFAULT_CONFIG) -> Pl
         run = jax.shard_map(
             functools.partial(_optimise, config=config),
             mesh=mesh,
-            in_specs=(P(), P(), P("starts")),
+            in_specs=(P(), P(), P("starts"), P()),
             out_specs=P("starts"),
         )
     else:
         run = functools.partial(_optimise, config=config)
-    trajs, costs, checks = run(prob, factors, x0)
+    trajs, costs, checks = run(prob, factors, x0, tuning)
     feasible = checks.feasible & valid
     score = jnp.where(feasible, costs, jnp.inf)
     best = jnp.where(jnp.any(feasible), jnp.argmin(score), jnp.argmin(checks.violation))

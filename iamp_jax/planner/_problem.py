@@ -57,6 +57,42 @@ class CostWeights:
     """Squared excess of the log collision bound over log(1 - delta)."""
 
 
+_TUNED = (
+    "learning_rate", "milestone_std", "limit_fraction", "human_log_margin", "static_margin",
+    "self_margin",
+)  # fmt: skip
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PlannerTuning:
+    """The planner's float hyperparameters as traced leaves (optax's ``inject_hyperparams``
+    pattern): ``plan(problem, config, tuning=t)`` with a new ``t`` runs the same compiled
+    program, so a sweep compiles once. Each field means what the ``PlannerConfig`` field
+    of the same name documents; ``plan`` without ``tuning`` uses the config's values.
+    Build one with ``PlannerTuning.create(config, **overrides)`` (float32 leaves)."""
+
+    learning_rate: jax.Array
+    milestone_std: jax.Array
+    limit_fraction: jax.Array
+    human_log_margin: jax.Array
+    static_margin: jax.Array
+    self_margin: jax.Array
+
+    @classmethod
+    def create(cls, config: PlannerConfig | None = None, **overrides) -> PlannerTuning:
+        """The config's values (default ``PlannerConfig()``), with ``overrides``."""
+        config = config or PlannerConfig()
+        unknown = set(overrides) - set(_TUNED)
+        if unknown:
+            raise ValueError(f"unknown tuning fields {sorted(unknown)}; choose from {_TUNED}.")
+        vals = {k: overrides.get(k, getattr(config, k)) for k in _TUNED}
+        for k, v in vals.items():
+            if not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(v)):
+                raise ValueError(f"tuning {k} must be finite, got {v}.")
+        return cls(**{k: jnp.asarray(v, jnp.float32) for k, v in vals.items()})
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Static planner settings: one compiled program per distinct config."""
