@@ -378,3 +378,27 @@ def test_tuning_sweeps_without_recompiling(problem):
         PlannerTuning.create(CFG, n_iters=3)
     with pytest.raises(ValueError, match="must be finite"):
         PlannerTuning.create(CFG, learning_rate=float("nan"))
+
+
+def test_interleaving_api_equals_plan_and_resumes(problem):
+    """init / step / result (PlannerState) give plan's result, and the optimisation can be
+    split into pieces (a control loop spends the time it has, then resumes)."""
+    from iamp_jax import planner
+
+    cfg = dataclasses.replace(CFG, shard_starts=False, covariant=True, learning_rate=0.2)
+    init = jax.jit(planner.init, static_argnames="config")
+    step = jax.jit(planner.step, static_argnames=("config", "n_iters"))
+    result = jax.jit(planner.result, static_argnames="config")
+    whole = iamp.plan(problem, config=cfg)
+    state = init(problem, config=cfg)
+    assert isinstance(state, planner.PlannerState) and int(state.iteration) == 0
+    once = result(step(state, problem, config=cfg, n_iters=cfg.n_iters), problem, config=cfg)
+    np.testing.assert_allclose(np.asarray(once.trajectory), np.asarray(whole.trajectory), atol=1e-5)
+    assert once.status_name == whole.status_name == "ok"
+    part = step(state, problem, config=cfg, n_iters=20)
+    assert int(part.iteration) == 20
+    part = step(part, problem, config=cfg, n_iters=cfg.n_iters - 20)
+    resumed = result(part, problem, config=cfg)
+    np.testing.assert_allclose(
+        np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
+    )

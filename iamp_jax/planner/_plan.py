@@ -15,6 +15,7 @@ status ``INVALID_INPUT`` and the start pose held, never NaNs.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +25,7 @@ from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
 from ..kernels import cov_factors
-from ._costs import human_factors, screen_merged, select_pairs, trajectory_cost
+from ._costs import PairData, human_factors, screen_merged, select_pairs, trajectory_cost
 from ._problem import (
     INFEASIBLE,
     INVALID_INPUT,
@@ -36,7 +37,16 @@ from ._problem import (
 )
 from ._verify import derivatives, moving_index, verify
 
-__all__ = ["plan", "initial_trajectories", "input_valid", "smoothing_basis"]
+__all__ = [
+    "plan",
+    "init",
+    "step",
+    "result",
+    "PlannerState",
+    "initial_trajectories",
+    "input_valid",
+    "smoothing_basis",
+]
 
 DEFAULT_CONFIG = PlannerConfig()
 
@@ -125,71 +135,115 @@ def smoothing_basis(times):
     return B / jnp.max(jnp.sum(jnp.abs(B), axis=1))
 
 
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PlannerState:
+    """The optimisation in progress (``init`` / ``step`` / ``result``, in optax's style), so
+    that a control loop can spend whatever time it has and resume.
+
+    K = n_starts, T = n_waypoints."""
+
+    z: jax.Array
+    """(K, T-2, dof) decision variables: the interior waypoints, or with ``covariant`` the
+    coordinates of their displacement from ``anchor``."""
+    anchor: jax.Array
+    """(K, T-2, dof) the seeds' interior waypoints (``initial_trajectories``)."""
+    adam: object
+    """optax's ``scale_by_adam`` state."""
+    active: PairData
+    """The robot-human pairs the cost evaluates exactly, re-selected every
+    ``reselect_every`` iterations."""
+    iteration: jax.Array
+    """() int32 iterations done."""
+
+
+class _Program:
+    """The pieces of one optimisation over problem ``prob`` (sanitised), shared by ``plan``
+    and the ``init`` / ``step`` / ``result`` API."""
+
+    def __init__(self, prob: PlanningProblem, factors, tuning, config: PlannerConfig):
+        self.prob, self.config, self.tuning = prob, config, tuning
+        lo, hi = prob.robot.q_limits[:, 0], prob.robot.q_limits[:, 1]
+        self.lo, self.hi = lo, hi
+        if config.covariant:  # decision variables z: x = x0 + B z (``smoothing_basis``)
+            B = smoothing_basis(prob.times)
+            self.to_x = lambda z, x0: jnp.clip(x0 + B @ z, lo, hi)
+        else:
+            self.to_x = lambda z, x0: z
+        self.xs = jax.vmap(self.to_x)
+        win = config.window_slice
+        self.win, self.means_w = win, prob.human.means[:, win]
+        self.moving = moving_index(prob.robot)
+        n_pairs = len(self.moving) * prob.human.radii.shape[0]
+        self.k = min(config.active_pairs, n_pairs)
+        self.factors = factors
+        self.opt = optax.scale_by_adam()  # the step size is traced (``PlannerTuning``)
+        self.grad = jax.vmap(jax.value_and_grad(self.cost_z))
+
+    def full(self, x):
+        return jnp.concatenate([self.prob.q_start[None], x, self.prob.q_goal[None]])
+
+    def select(self, x):
+        S = jax.vmap(self.prob.robot.spheres)(self.full(x)[self.win])[:, self.moving]
+        screen = screen_merged(self.prob, S, self.means_w, self.factors[0])
+        return select_pairs(self.prob, screen, self.means_w, self.factors, self.k)
+
+    def cost(self, x, active):
+        return trajectory_cost(self.full(x), self.prob, self.config, active, self.tuning)[0]
+
+    def cost_z(self, z, anchor, active):
+        return self.cost(self.to_x(z, anchor), active)
+
+    def rate(self, i):
+        """optax.cosine_decay_schedule with a traced initial value."""
+        lr, c = self.tuning.learning_rate, self.config
+        if c.lr_decay >= 1.0:
+            return lr
+        n = max(c.n_iters, 1)
+        cos = 0.5 * (1 + jnp.cos(jnp.pi * jnp.minimum(i, n) / n))
+        return lr * ((1 - c.lr_decay) * cos + c.lr_decay)
+
+    def init(self, x0) -> PlannerState:
+        z0 = jnp.zeros_like(x0) if self.config.covariant else x0
+        return PlannerState(
+            z=z0, anchor=x0, adam=self.opt.init(z0), active=jax.vmap(self.select)(x0),
+            iteration=jnp.zeros((), jnp.int32),
+        )  # fmt: skip
+
+    def run(self, state: PlannerState, n_iters: int) -> PlannerState:
+        cfg, x0 = self.config, state.anchor
+
+        def one(carry, _):
+            z, adam, active, i = carry
+            active = jax.lax.cond(
+                i % cfg.reselect_every == 0, lambda: jax.vmap(self.select)(self.xs(z, x0)),
+                lambda: active,
+            )  # fmt: skip
+            _, g = self.grad(z, x0, active)
+            upd, adam = self.opt.update(jnp.nan_to_num(g), adam, z)
+            z = z - self.rate(i) * upd
+            if not cfg.covariant:
+                z = jnp.clip(z, self.lo, self.hi)
+            return (z, adam, active, i + 1), None
+
+        carry = (state.z, state.adam, state.active, state.iteration)
+        (z, adam, active, i), _ = jax.lax.scan(one, carry, None, length=n_iters)
+        return PlannerState(z=z, anchor=x0, adam=adam, active=active, iteration=i)
+
+    def finish(self, state: PlannerState):
+        """Trajectories (K, T, dof), final costs (K,) and the ``verify`` checks of each."""
+        x = self.xs(state.z, state.anchor)
+        trajs = jax.vmap(self.full)(x)
+        costs = jax.vmap(self.cost)(x, jax.vmap(self.select)(x))
+        checks = jax.vmap(lambda q: verify(q, self.prob, self.config))(trajs)
+        return trajs, costs, checks
+
+
 def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConfig):
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,) and the ``verify`` checks of each."""
-    lo, hi = prob.robot.q_limits[:, 0], prob.robot.q_limits[:, 1]
-
-    def full(x):
-        return jnp.concatenate([prob.q_start[None], x, prob.q_goal[None]])
-
-    if config.covariant:  # decision variables z: x = x0 + B z (``smoothing_basis``)
-        B = smoothing_basis(prob.times)
-        to_x = lambda z, x0: jnp.clip(x0 + B @ z, lo, hi)  # noqa: E731
-        z0 = jnp.zeros_like(x0)
-    else:
-        to_x = lambda z, x0: z  # noqa: E731
-        z0 = x0
-
-    win = config.window_slice
-    means_w = prob.human.means[:, win]
-    moving = moving_index(prob.robot)
-    n_pairs = len(moving) * prob.human.radii.shape[0]
-    k = min(config.active_pairs, n_pairs)
-
-    def select(x):
-        S = jax.vmap(prob.robot.spheres)(full(x)[win])[:, moving]
-        screen = screen_merged(prob, S, means_w, factors[0])
-        return select_pairs(prob, screen, means_w, factors, k)
-
-    def cost(x, active):
-        return trajectory_cost(full(x), prob, config, active, tuning)[0]
-
-    def cost_z(z, anchor, active):
-        return cost(to_x(z, anchor), active)
-
-    grad = jax.vmap(jax.value_and_grad(cost_z))
-    xs = jax.vmap(to_x)
-    opt = optax.scale_by_adam()  # the step size is traced (``PlannerTuning``)
-
-    def rate(i):  # optax.cosine_decay_schedule with a traced initial value
-        if config.lr_decay >= 1.0:
-            return tuning.learning_rate
-        n = max(config.n_iters, 1)
-        cos = 0.5 * (1 + jnp.cos(jnp.pi * jnp.minimum(i, n) / n))
-        return tuning.learning_rate * ((1 - config.lr_decay) * cos + config.lr_decay)
-
-    def step(carry, i):
-        z, state, active = carry
-        active = jax.lax.cond(
-            i % config.reselect_every == 0, lambda: jax.vmap(select)(xs(z, x0)),
-            lambda: active,
-        )  # fmt: skip
-        c, g = grad(z, x0, active)
-        g = jnp.nan_to_num(g)
-        upd, state = opt.update(g, state, z)
-        z = z - rate(i) * upd
-        if not config.covariant:
-            z = jnp.clip(z, lo, hi)
-        return (z, state, active), jnp.min(c)
-
-    active0 = jax.vmap(select)(x0)
-    (z, _, _), _ = jax.lax.scan(step, (z0, opt.init(z0), active0), jnp.arange(config.n_iters))
-    x = xs(z, x0)
-    trajs = jax.vmap(full)(x)
-    costs = jax.vmap(cost)(x, jax.vmap(select)(x))
-    checks = jax.vmap(lambda q: verify(q, prob, config))(trajs)
-    return trajs, costs, checks
+    program = _Program(prob, factors, tuning, config)
+    return program.finish(program.run(program.init(x0), config.n_iters))
 
 
 def plan(
@@ -223,6 +277,30 @@ def plan(
     eigen-aligned box bound). ``risk="pair"`` certifies only the paper's eq. 7 (the worst
     single pair); ``substeps=0`` only the waypoints.
     """
+    prob, valid = _sanitise(problem, config)
+    factors = human_factors(prob, config)
+    tuning = tuning or PlannerTuning.create(config)
+    x0 = initial_trajectories(prob, config, tuning)[:, 1:-1]  # the interior waypoints
+    devices = jax.devices()
+    if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
+        # DESIGN.md 5.11: starts are independent, so they shard over devices with no
+        # communication until the final choice
+        mesh = Mesh(np.array(devices), ("starts",))
+        run = jax.shard_map(
+            functools.partial(_optimise, config=config),
+            mesh=mesh,
+            in_specs=(P(), P(), P("starts"), P()),
+            out_specs=P("starts"),
+        )
+    else:
+        run = functools.partial(_optimise, config=config)
+    trajs, costs, checks = run(prob, factors, x0, tuning)
+    return _choose(problem, prob, valid, trajs, costs, checks)
+
+
+def _sanitise(problem: PlanningProblem, config: PlannerConfig):
+    """(prob, valid): shapes checked; invalid traced inputs replaced by harmless values so
+    that they cannot poison the program with NaNs."""
     T = problem.times.shape[0]
     if T != config.n_waypoints:
         raise ValueError(
@@ -255,23 +333,11 @@ def plan(
             radii=keep(h.radii, 0.1),
         ),
     )
-    factors = human_factors(prob, config)
-    tuning = tuning or PlannerTuning.create(config)
-    x0 = initial_trajectories(prob, config, tuning)[:, 1:-1]  # the interior waypoints
-    devices = jax.devices()
-    if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
-        # DESIGN.md 5.11: starts are independent, so they shard over devices with no
-        # communication until the final choice
-        mesh = Mesh(np.array(devices), ("starts",))
-        run = jax.shard_map(
-            functools.partial(_optimise, config=config),
-            mesh=mesh,
-            in_specs=(P(), P(), P("starts"), P()),
-            out_specs=P("starts"),
-        )
-    else:
-        run = functools.partial(_optimise, config=config)
-    trajs, costs, checks = run(prob, factors, x0, tuning)
+    return prob, valid
+
+
+def _choose(problem, prob, valid, trajs, costs, checks) -> PlanResult:
+    """The cheapest feasible start, else the least violating one (``plan``'s result)."""
     feasible = checks.feasible & valid
     score = jnp.where(feasible, costs, jnp.inf)
     best = jnp.where(jnp.any(feasible), jnp.argmin(score), jnp.argmin(checks.violation))
@@ -292,3 +358,45 @@ def plan(
         feasible=feasible,
         best=best.astype(jnp.int32),
     )
+
+
+def init(
+    problem: PlanningProblem,
+    config: PlannerConfig = DEFAULT_CONFIG,
+    tuning: PlannerTuning | None = None,
+) -> PlannerState:
+    """Seed the starts (``initial_trajectories``) and select their active pairs.
+
+    ``result(step(init(p, c), p, c, n_iters=c.n_iters), p, c)`` is ``plan(p, c)`` (without
+    the sharding over devices). Jit each with ``config`` (and ``n_iters``) static."""
+    tuning = tuning or PlannerTuning.create(config)
+    prob, _ = _sanitise(problem, config)
+    x0 = initial_trajectories(prob, config, tuning)[:, 1:-1]
+    return _Program(prob, human_factors(prob, config), tuning, config).init(x0)
+
+
+def step(
+    state: PlannerState,
+    problem: PlanningProblem,
+    config: PlannerConfig = DEFAULT_CONFIG,
+    tuning: PlannerTuning | None = None,
+    n_iters: int = 1,
+) -> PlannerState:
+    """Run ``n_iters`` more iterations (static). The problem may change between calls
+    (e.g. a fresher prediction): the optimisation continues on the new one."""
+    tuning = tuning or PlannerTuning.create(config)
+    prob, _ = _sanitise(problem, config)
+    return _Program(prob, human_factors(prob, config), tuning, config).run(state, n_iters)
+
+
+def result(
+    state: PlannerState,
+    problem: PlanningProblem,
+    config: PlannerConfig = DEFAULT_CONFIG,
+    tuning: PlannerTuning | None = None,
+) -> PlanResult:
+    """Verify every start and return the best as ``plan`` does (same guarantees)."""
+    tuning = tuning or PlannerTuning.create(config)
+    prob, valid = _sanitise(problem, config)
+    program = _Program(prob, human_factors(prob, config), tuning, config)
+    return _choose(problem, prob, valid, *program.finish(state))

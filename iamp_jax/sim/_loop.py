@@ -120,9 +120,10 @@ class LoopConfig:
     )
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
     (``_grid``). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
-    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. The covariant
-    update took eq. 12 on 1x4 (seeds 0 and 1) from 21.7 and 21.5 to 7.4 and 13.2 with
-    prediction, and from 4.0 and 16.1 to about 1.1 without."""
+    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. With the
+    covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
+    21.5 to 7.4 and 13.2 with prediction (seeds 0 and 1), and over Table I without
+    prediction from 2.8-6.4 to 0.7-2.3."""
     weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=5e-2))
     """Cost weights of every plan (traced: changing them does not recompile). The
     acceleration weight is 50x the planner's default: eq. 12 is the loop's figure of
