@@ -25,13 +25,13 @@ from ._human import HumanSpheres as HumanSpheres
 from ._human import human_spheres as human_spheres
 from ._human import static_human as static_human
 from ._montecarlo import monte_carlo_collision as monte_carlo_collision
-from ._plan import initial_trajectories as initial_trajectories
 from ._plan import PlannerState as PlannerState
 from ._plan import init as init
+from ._plan import initial_trajectories as initial_trajectories
 from ._plan import plan as plan
 from ._plan import result as result
-from ._plan import step as step
 from ._plan import smoothing_basis as smoothing_basis
+from ._plan import step as step
 from ._problem import INFEASIBLE as INFEASIBLE
 from ._problem import INVALID_INPUT as INVALID_INPUT
 from ._problem import OK as OK
