@@ -98,11 +98,11 @@ def test_monte_carlo_collision_probability(problem, result):
 
 def test_clearance_grows_with_delta():
     """Stricter confidence keeps the arm farther from the predicted forearm (no recompile)."""
-    before = iamp.plan._cache_size()
-    gaps = []
+    gaps, sizes = [], []
     for delta in (0.90, 0.95, 0.99):
         p = crossing_problem(n_waypoints=T, delta=delta, sigma=0.05)
         res = iamp.plan(p, config=CFG)
+        sizes.append(iamp.plan._cache_size())  # other tests may have compiled other configs
         assert res.status_name == "ok", delta
         S = _moving_spheres(p.robot, res.trajectory)
         mu = np.asarray(p.human.means[0])  # (T, H, 3)
@@ -110,7 +110,7 @@ def test_clearance_grows_with_delta():
         gaps.append(float((d - S[:, :, None, 3] - np.asarray(p.human.radii)).min()))
     assert gaps[0] <= gaps[1] + 1e-3 and gaps[1] <= gaps[2] + 1e-3, gaps
     assert gaps[2] > gaps[0]
-    assert iamp.plan._cache_size() <= max(before, 1)
+    assert sizes[-1] == sizes[0]  # a new delta does not recompile
 
 
 def test_theorem2_success_grows_with_starts():
