@@ -25,12 +25,10 @@ from ._human import HumanSpheres as HumanSpheres
 from ._human import human_spheres as human_spheres
 from ._human import static_human as static_human
 from ._montecarlo import monte_carlo_collision as monte_carlo_collision
-from ._plan import PlannerState as PlannerState
 from ._plan import init as init
 from ._plan import initial_trajectories as initial_trajectories
 from ._plan import plan as plan
 from ._plan import result as result
-from ._plan import smoothing_basis as smoothing_basis
 from ._plan import step as step
 from ._problem import INFEASIBLE as INFEASIBLE
 from ._problem import INVALID_INPUT as INVALID_INPUT
@@ -42,6 +40,8 @@ from ._problem import PlannerTuning as PlannerTuning
 from ._problem import PlanningProblem as PlanningProblem
 from ._problem import PlanResult as PlanResult
 from ._problem import no_human as no_human
+from ._program import PlannerState as PlannerState
+from ._program import smoothing_basis as smoothing_basis
 from ._scenario import crossing_problem as crossing_problem
 from ._scenario import random_problem as random_problem
 from ._verify import CheckPoints as CheckPoints

@@ -3,8 +3,8 @@
 ``plan(problem, config)``:
 1. builds ``n_starts`` initial trajectories: the straight line (minimum-jerk timing),
    optionally the warm start, and quadratic curves through random milestones;
-2. optimises all of them at once: ``vmap`` over starts of the cost gradient, ``lax.scan``
-   over iterations, optax Adam updates, then a projection onto the joint limits;
+2. optimises all of them at once (``_program``): ``vmap`` over starts of the cost
+   gradient, ``lax.scan`` over iterations, Adam updates, a projection onto the limits;
 3. verifies every start with the exact bound and picks the cheapest feasible one.
 
 Start and goal waypoints are not decision variables, so they are exact. Invalid inputs
@@ -15,17 +15,15 @@ status ``INVALID_INPUT`` and the start pose held, never NaNs.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
 from ..kernels import cov_factors
-from ._costs import PairData, human_factors, screen_merged, select_pairs, trajectory_cost
+from ._costs import human_factors
 from ._problem import (
     INFEASIBLE,
     INVALID_INPUT,
@@ -35,7 +33,7 @@ from ._problem import (
     PlanningProblem,
     PlanResult,
 )
-from ._verify import derivatives, moving_index, verify
+from ._program import PlannerState, _optimise, _Program
 
 __all__ = [
     "plan",
@@ -45,7 +43,6 @@ __all__ = [
     "PlannerState",
     "initial_trajectories",
     "input_valid",
-    "smoothing_basis",
 ]
 
 DEFAULT_CONFIG = PlannerConfig()
@@ -115,135 +112,6 @@ def input_valid(problem: PlanningProblem):
     boxes_ok = jnp.all(problem.box_half > 0)
     costs_ok = jnp.all(jnp.array([jnp.all(x >= 0) for x in w]))
     return finite & inside & spd & delta_ok & weights_ok & times_ok & radii_ok & boxes_ok & costs_ok
-
-
-def smoothing_basis(times):
-    """(T-2, T-2) B = A^-1 with A = D^T D, D (T, T-2) the map from the interior waypoints
-    to the finite-difference accelerations (``derivatives``, start and goal fixed) on the
-    grid ``times`` (T,), scaled so that its largest absolute row sum is 1 (a unit step in
-    every coordinate moves no waypoint by more than one unit). Column j is the smoothest
-    displacement that moves waypoint j: a bump over the whole trajectory."""
-    T = times.shape[0]
-
-    def acc(x):  # (T-2,) one joint's interior waypoints -> (T,) accelerations
-        q = jnp.concatenate([jnp.zeros(1, x.dtype), x, jnp.zeros(1, x.dtype)])[:, None]
-        return derivatives(q, times, jnp.zeros(1, x.dtype))[1][:, 0]
-
-    D = jax.jacfwd(acc)(jnp.zeros(T - 2, times.dtype))
-    A = D.T @ D
-    B = jnp.linalg.inv(A + 1e-9 * jnp.trace(A) * jnp.eye(T - 2, dtype=A.dtype))
-    return B / jnp.max(jnp.sum(jnp.abs(B), axis=1))
-
-
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class PlannerState:
-    """The optimisation in progress (``init`` / ``step`` / ``result``, in optax's style), so
-    that a control loop can spend whatever time it has and resume.
-
-    K = n_starts, T = n_waypoints."""
-
-    z: jax.Array
-    """(K, T-2, dof) decision variables: the interior waypoints, or with ``covariant`` the
-    coordinates of their displacement from ``anchor``."""
-    anchor: jax.Array
-    """(K, T-2, dof) the seeds' interior waypoints (``initial_trajectories``)."""
-    adam: object
-    """optax's ``scale_by_adam`` state."""
-    active: PairData
-    """The robot-human pairs the cost evaluates exactly, re-selected every
-    ``reselect_every`` iterations."""
-    iteration: jax.Array
-    """() int32 iterations done."""
-
-
-class _Program:
-    """The pieces of one optimisation over problem ``prob`` (sanitised), shared by ``plan``
-    and the ``init`` / ``step`` / ``result`` API."""
-
-    def __init__(self, prob: PlanningProblem, factors, tuning, config: PlannerConfig):
-        self.prob, self.config, self.tuning = prob, config, tuning
-        lo, hi = prob.robot.q_limits[:, 0], prob.robot.q_limits[:, 1]
-        self.lo, self.hi = lo, hi
-        if config.covariant:  # decision variables z: x = x0 + B z (``smoothing_basis``)
-            B = smoothing_basis(prob.times)
-            self.to_x = lambda z, x0: jnp.clip(x0 + B @ z, lo, hi)
-        else:
-            self.to_x = lambda z, x0: z
-        self.xs = jax.vmap(self.to_x)
-        win = config.window_slice
-        self.win, self.means_w = win, prob.human.means[:, win]
-        self.moving = moving_index(prob.robot)
-        n_pairs = len(self.moving) * prob.human.radii.shape[0]
-        self.k = min(config.active_pairs, n_pairs)
-        self.factors = factors
-        self.opt = optax.scale_by_adam()  # the step size is traced (``PlannerTuning``)
-        self.grad = jax.vmap(jax.value_and_grad(self.cost_z))
-
-    def full(self, x):
-        return jnp.concatenate([self.prob.q_start[None], x, self.prob.q_goal[None]])
-
-    def select(self, x):
-        S = jax.vmap(self.prob.robot.spheres)(self.full(x)[self.win])[:, self.moving]
-        screen = screen_merged(self.prob, S, self.means_w, self.factors[0])
-        return select_pairs(self.prob, screen, self.means_w, self.factors, self.k)
-
-    def cost(self, x, active):
-        return trajectory_cost(self.full(x), self.prob, self.config, active, self.tuning)[0]
-
-    def cost_z(self, z, anchor, active):
-        return self.cost(self.to_x(z, anchor), active)
-
-    def rate(self, i):
-        """optax.cosine_decay_schedule with a traced initial value."""
-        lr, c = self.tuning.learning_rate, self.config
-        if c.lr_decay >= 1.0:
-            return lr
-        n = max(c.n_iters, 1)
-        cos = 0.5 * (1 + jnp.cos(jnp.pi * jnp.minimum(i, n) / n))
-        return lr * ((1 - c.lr_decay) * cos + c.lr_decay)
-
-    def init(self, x0) -> PlannerState:
-        z0 = jnp.zeros_like(x0) if self.config.covariant else x0
-        return PlannerState(
-            z=z0, anchor=x0, adam=self.opt.init(z0), active=jax.vmap(self.select)(x0),
-            iteration=jnp.zeros((), jnp.int32),
-        )  # fmt: skip
-
-    def run(self, state: PlannerState, n_iters: int) -> PlannerState:
-        cfg, x0 = self.config, state.anchor
-
-        def one(carry, _):
-            z, adam, active, i = carry
-            active = jax.lax.cond(
-                i % cfg.reselect_every == 0, lambda: jax.vmap(self.select)(self.xs(z, x0)),
-                lambda: active,
-            )  # fmt: skip
-            _, g = self.grad(z, x0, active)
-            upd, adam = self.opt.update(jnp.nan_to_num(g), adam, z)
-            z = z - self.rate(i) * upd
-            if not cfg.covariant:
-                z = jnp.clip(z, self.lo, self.hi)
-            return (z, adam, active, i + 1), None
-
-        carry = (state.z, state.adam, state.active, state.iteration)
-        (z, adam, active, i), _ = jax.lax.scan(one, carry, None, length=n_iters)
-        return PlannerState(z=z, anchor=x0, adam=adam, active=active, iteration=i)
-
-    def finish(self, state: PlannerState):
-        """Trajectories (K, T, dof), final costs (K,) and the ``verify`` checks of each."""
-        x = self.xs(state.z, state.anchor)
-        trajs = jax.vmap(self.full)(x)
-        costs = jax.vmap(self.cost)(x, jax.vmap(self.select)(x))
-        checks = jax.vmap(lambda q: verify(q, self.prob, self.config))(trajs)
-        return trajs, costs, checks
-
-
-def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConfig):
-    """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
-    (K,) and the ``verify`` checks of each."""
-    program = _Program(prob, factors, tuning, config)
-    return program.finish(program.run(program.init(x0), config.n_iters))
 
 
 def plan(
