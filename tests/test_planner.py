@@ -326,6 +326,8 @@ def test_smoothing_basis_against_numpy():
     np.testing.assert_allclose(B, ref, atol=2e-3 * np.abs(ref).max())
     # one unit step in every coordinate moves no waypoint by more than one unit
     assert np.abs(B).sum(1).max() == pytest.approx(1.0, rel=1e-5)
+    with pytest.raises(ValueError, match=r"times must have shape \(T,\) with T >= 3"):
+        iamp.planner.smoothing_basis(jnp.zeros((2,)))
 
 
 def test_covariant_update_is_smoother(problem):
@@ -364,9 +366,9 @@ def test_tuning_sweeps_without_recompiling(problem):
     from iamp_jax.planner import PlannerTuning
 
     fn = jax.jit(iamp.planner.plan, static_argnames="config")
+    same = iamp.plan(problem, config=CFG)  # before counting: another jit of plan
     base = fn(problem, config=CFG, tuning=PlannerTuning.create(CFG))
     n = fn._cache_size()
-    same = iamp.plan(problem, config=CFG)
     np.testing.assert_allclose(np.asarray(base.trajectory), np.asarray(same.trajectory), atol=1e-5)
     outs = []
     for lr, margin in ((0.02, 0.5), (0.1, 1.0)):
@@ -399,6 +401,10 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     assert int(part.iteration) == 20
     part = step(part, problem, config=cfg, n_iters=cfg.n_iters - 20)
     resumed = result(part, problem, config=cfg)
+    with pytest.raises(ValueError, match="n_iters must be a non-negative int"):
+        planner.step(state, problem, config=cfg, n_iters=-1)
+    with pytest.raises(ValueError, match="make the state with init"):
+        planner.step(state, problem, config=dataclasses.replace(cfg, n_starts=4), n_iters=1)
     np.testing.assert_allclose(
         np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
     )

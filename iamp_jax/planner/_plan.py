@@ -35,15 +35,7 @@ from ._problem import (
 )
 from ._program import PlannerState, _optimise, _Program
 
-__all__ = [
-    "plan",
-    "init",
-    "step",
-    "result",
-    "PlannerState",
-    "initial_trajectories",
-    "input_valid",
-]
+__all__ = ["plan", "init", "step", "result", "initial_trajectories", "input_valid"]
 
 DEFAULT_CONFIG = PlannerConfig()
 
@@ -252,6 +244,14 @@ def step(
 ) -> PlannerState:
     """Run ``n_iters`` more iterations (static). The problem may change between calls
     (e.g. a fresher prediction): the optimisation continues on the new one."""
+    if not isinstance(n_iters, int) or n_iters < 0:
+        raise ValueError(f"n_iters must be a non-negative int (static), got {n_iters!r}.")
+    if state.z.shape != (config.n_starts, config.n_waypoints - 2, problem.robot.dof):
+        raise ValueError(
+            f"state holds {state.z.shape[0]} starts x {state.z.shape[1] + 2} waypoints but "
+            f"config asks for {config.n_starts} x {config.n_waypoints}; make the state with "
+            "init(problem, config) of the same config."
+        )
     tuning = tuning or PlannerTuning.create(config)
     prob, _ = _sanitise(problem, config)
     return _Program(prob, human_factors(prob, config), tuning, config).run(state, n_iters)

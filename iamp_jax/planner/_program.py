@@ -28,6 +28,8 @@ def smoothing_basis(times):
     grid ``times`` (T,), scaled so that its largest absolute row sum is 1 (a unit step in
     every coordinate moves no waypoint by more than one unit). Column j is the smoothest
     displacement that moves waypoint j: a bump over the whole trajectory."""
+    if times.ndim != 1 or times.shape[0] < 3:
+        raise ValueError(f"times must have shape (T,) with T >= 3, got {times.shape}.")
     T = times.shape[0]
 
     def acc(x):  # (T-2,) one joint's interior waypoints -> (T,) accelerations
