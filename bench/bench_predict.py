@@ -146,16 +146,20 @@ def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
                 ivm_imports=len(clf.import_indices_))  # fmt: skip
 
 
-def synthetic_first_third(n_subjects: int = 20):
+def synthetic_first_third(n_subjects: int = 20, n_folds: int = 5, seed: int = 1, series=True):
     """Action from the first third of a reach from its onset, one point, split by subject.
 
     The shape of real Kinect reaching data: one hand point per frame, one reach per
-    series, ragged lengths; 8 targets of the 2x4 arrangement; the last fifth of the
-    subjects held out. The onset is the first frame whose true speed exceeds 5 cm/s.
+    series, ragged lengths; 8 targets of the 2x4 arrangement. Accuracy is the mean over
+    ``n_folds`` folds that each hold out a fifth of the subjects (the IVM chooses its
+    hyperparameters by cross-validation across the training subjects only). The onset is
+    the first frame whose true speed exceeds 5 cm/s. Beside the default IVM: the IVM
+    with the series kernel alone (``now_grid=(0,)``, the kernel before 0.6; when
+    ``series``) and 1-NN DTW. The current-pose term was designed on seeds 1-3; seeds 4
+    and 5 were not looked at before the figures were taken.
     """
-    db = to_points(synthetic.table_task(seed=1, arrangement="2x4", n_subjects=n_subjects,
+    db = to_points(synthetic.table_task(seed=seed, arrangement="2x4", n_subjects=n_subjects,
                                         demos_per_subject=2))  # fmt: skip
-    held = set(db.subjects[-max(1, n_subjects // 5) :])
     X, y, subj = [], [], []
     for d in _reach_segments(db):
         speed = np.linalg.norm(np.diff(d.truth[:, 0], axis=0), axis=1) * d.fps
@@ -167,19 +171,30 @@ def synthetic_first_third(n_subjects: int = 20):
         y.append(d.labels[0])
         subj.append(d.subject)
     y, subj = np.array(y), np.array(subj)
-    tr = np.flatnonzero([s not in held for s in subj])
-    te = np.flatnonzero([s in held for s in subj])
-    Xtr, Xte = [X[i] for i in tr], [X[i] for i in te]
-    t0 = time.perf_counter()
-    clf = IVM().fit(Xtr, y[tr], groups=subj[tr])
-    fit_s = time.perf_counter() - t0
-    ivm = float(np.mean(clf.predict(Xte) == y[te]))
-    P, L = as_padded(Xtr)
-    Q, M = as_padded(Xte)
-    nn = float(np.mean(one_nn_dtw(P, y[tr], Q, L, M) == y[te]))
-    return dict(data="synthetic 2x4 reaches, one point, first third from onset", train=len(tr),
-                test=len(te), ivm_acc=ivm, one_nn_dtw_acc=nn, ivm_minus_1nn=ivm - nn,
-                ivm_fit_s=fit_s, ivm_imports=len(clf.import_indices_))  # fmt: skip
+    subjects = np.unique(subj)
+    acc = {"ivm": [], "ivm_series_only": [], "1nn": []}
+    fit_s, weights = [], []
+    for k in range(n_folds):
+        held = subjects[k::5]
+        tr, te = np.flatnonzero(~np.isin(subj, held)), np.flatnonzero(np.isin(subj, held))
+        Xtr, Xte = [X[i] for i in tr], [X[i] for i in te]
+        t0 = time.perf_counter()
+        clf = IVM().fit(Xtr, y[tr], groups=subj[tr])
+        fit_s.append(time.perf_counter() - t0)
+        weights.append(clf.now_weight_)
+        acc["ivm"].append(np.mean(clf.predict(Xte) == y[te]))
+        if series:
+            old = IVM(now_grid=(0.0,)).fit(Xtr, y[tr], groups=subj[tr])
+            acc["ivm_series_only"].append(np.mean(old.predict(Xte) == y[te]))
+        P, L = as_padded(Xtr)
+        Q, M = as_padded(Xte)
+        acc["1nn"].append(np.mean(one_nn_dtw(P, y[tr], Q, L, M) == y[te]))
+    m = {k: float(np.mean(v)) if v else float("nan") for k, v in acc.items()}
+    return dict(data=f"synthetic 2x4 reaches, one point, first third from onset (seed {seed})",
+                train=len(X) - len(X) // 5, test=len(X) // 5, folds=n_folds, ivm_acc=m["ivm"],
+                ivm_series_only_acc=m["ivm_series_only"], one_nn_dtw_acc=m["1nn"],
+                ivm_minus_1nn=m["ivm"] - m["1nn"], ivm_fit_s=float(np.median(fit_s)),
+                now_weights=" ".join(f"{w:g}" for w in weights))  # fmt: skip
 
 
 def run(quick: bool = False, out: str | None = None):
@@ -209,7 +224,11 @@ def run(quick: bool = False, out: str | None = None):
     )
     report("predict", rows, out)
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
-    real.append(synthetic_first_third(10 if quick else 20))
+    if quick:
+        real.append(synthetic_first_third(10, n_folds=1))
+    else:
+        real += [synthetic_first_third(20, seed=1)]
+        real += [synthetic_first_third(20, seed=s, series=False) for s in (4, 5)]
     return report(
         "predict_first_third", real, None if out is None else out.replace(".json", "_real.json")
     )

@@ -114,10 +114,13 @@ def test_ivm_ragged_list_equals_padded_with_lengths():
 def test_ivm_selects_by_group_and_on_a_validation_set():
     X, y = _ragged(n=36)
     groups = np.repeat(np.arange(6), 6)
-    clf = IVM(max_import=8, cv_folds=3, sigma_grid=(0.5, 2.0), lam_grid=(1e-2, 1e-4)).fit(
-        X, y, groups=groups
-    )
-    assert len(clf.selection_) == 4 and (clf.sigma_, clf.lam_) in clf.selection_
+    kw = dict(max_import=8, cv_folds=3, sigma_grid=(0.5, 2.0), lam_grid=(1e-2, 1e-4))
+    clf = IVM(now_grid=(0.0,), **kw).fit(X, y, groups=groups)
+    assert len(clf.selection_) == 4 and (clf.sigma_, clf.lam_, 0.0) in clf.selection_
+    # with four weights: all four at the middle bandwidth, then the other bandwidth
+    clf = IVM(**kw).fit(X, y, groups=groups)
+    assert len(clf.selection_) == (4 + 1) * 2
+    assert (clf.sigma_, clf.lam_, clf.now_weight_) in clf.selection_
     Xv, yv = _ragged(seed=1, n=10)
     clf = IVM(max_import=8, sigma_grid=(0.5, 2.0), lam_grid=(1e-2, 1e-4)).fit(
         X, y, validation=(Xv, yv)

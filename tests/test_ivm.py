@@ -27,12 +27,20 @@ def test_gunpoint_accuracy_beats_1nn_dtw_and_matches_svc(gunpoint, fitted):
     Xtr, ytr, Xte, yte = gunpoint
     acc = np.mean(fitted.predict(Xte) == yte)
     assert acc >= 0.95  # 1-NN DTW: 0.907
-    # sklearn SVC on the same precomputed GAK Gram (same standardisation and sigma)
+    # sklearn SVC on the same precomputed Gram (same standardisation, sigma and weight)
     m, s = fitted.params_.mean, fitted.params_.scale
     Ztr, Zte = (Xtr - np.asarray(m)) / np.asarray(s), (Xte - np.asarray(m)) / np.asarray(s)
+    w, s_now = float(fitted.params_.now_weight), float(fitted.params_.now_sigma)
+    k = fitted.params_.now_frames
+
+    def se_now(A, B):  # the current-pose term of the fitted kernel
+        a, b = A[:, -k:].mean(1).reshape(len(A), -1), B[:, -k:].mean(1).reshape(len(B), -1)
+        return np.exp(-(((a[:, None] - b[None]) ** 2).sum(-1)) / (2 * s_now**2))
+
     with jax.enable_x64(True):
-        Ktr = np.asarray(kernels.gak_matrix(Ztr, Ztr, fitted.sigma_))
-        Kte = np.asarray(kernels.gak_matrix(Zte, Ztr, fitted.sigma_))
+        gak = lambda A, B: np.asarray(kernels.gak_matrix(A, B, fitted.sigma_))  # noqa: E731
+        Ktr = (1 - w) * gak(Ztr, Ztr) + w * se_now(Ztr, Ztr)
+        Kte = (1 - w) * gak(Zte, Ztr) + w * se_now(Zte, Ztr)
     svc = max(
         np.mean(SVC(kernel="precomputed", C=c).fit(Ktr, ytr).predict(Kte) == yte)
         for c in (0.1, 1.0, 10.0, 100.0)
@@ -66,7 +74,8 @@ def test_multiclass_basic_motions():
 def test_predict_function_is_jittable(gunpoint, fitted):
     X = gunpoint[2][:5].astype(np.float32)
     eager = ivm_predict_proba(fitted.params_, X)
-    np.testing.assert_allclose(jax.jit(ivm_predict_proba)(fitted.params_, X), eager, rtol=1e-5)
+    jitted = jax.jit(ivm_predict_proba)(fitted.params_, X)
+    np.testing.assert_allclose(jitted, eager, rtol=1e-5, atol=1e-6)
 
 
 def test_dtw_kernel_option_warns_on_non_psd_gram(gunpoint):
@@ -106,3 +115,50 @@ def test_selection_falls_back_when_no_fold_can_score():
         clf = IVM(max_import=10).fit(X, y, groups=y)
     assert clf.selection_ is None and clf.sigma_ > 0
     assert np.mean(clf.predict(X) == y) > 0.9
+
+
+def test_now_vectors_average_the_last_valid_frames():
+    from iamp_jax.predict import now_vectors
+
+    rng = np.random.default_rng(1)
+    Z = rng.normal(size=(4, 9, 3))
+    L = np.array([9, 5, 2, 1])
+    got = np.asarray(now_vectors(Z, L, 3))
+    want = [Z[i, max(0, n - 3) : n].mean(0) for i, n in enumerate(L)]
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(now_vectors(Z, None, 1)), Z[:, -1], rtol=1e-6)
+
+
+def _late_evidence(n, rng):
+    """Series whose class shows only in the last frame; the earlier frames are noise."""
+    y = rng.integers(0, 3, n)
+    X = rng.normal(0.0, 1.0, size=(n, 12, 2))
+    X[:, -1] = 0.7 * np.stack([np.cos(2.1 * y), np.sin(2.1 * y)], 1)
+    X[:, -1] += rng.normal(0.0, 0.3, size=(n, 2))
+    return X.astype(np.float32), y
+
+
+def test_current_pose_term_is_chosen_when_the_last_frame_carries_the_class():
+    rng = np.random.default_rng(0)
+    Xtr, ytr = _late_evidence(90, rng)
+    Xte, yte = _late_evidence(90, rng)
+    series_only = IVM(max_import=30, now_grid=(0.0,)).fit(Xtr, ytr)
+    chosen = IVM(max_import=30).fit(Xtr, ytr)
+    assert chosen.now_weight_ > 0.0
+    acc_series = np.mean(series_only.predict(Xte) == yte)
+    acc_chosen = np.mean(chosen.predict(Xte) == yte)
+    assert acc_chosen >= acc_series + 0.08, (acc_chosen, acc_series)  # measured 0.96 vs 0.84
+
+
+def test_pure_current_pose_kernel_ignores_earlier_frames():
+    rng = np.random.default_rng(2)
+    Xtr, ytr = _late_evidence(40, rng)
+    clf = IVM(sigma=2.0, lam=1e-3, now_weight=1.0, max_import=10).fit(Xtr, ytr)
+    X = Xtr[:6].copy()
+    Y = X.copy()
+    Y[:, :-1] += rng.normal(size=Y[:, :-1].shape).astype(np.float32)
+    np.testing.assert_allclose(clf.predict_proba(X), clf.predict_proba(Y), atol=1e-6)
+    with pytest.raises(ValueError, match="now_weight"):
+        IVM(now_weight=1.5)
+    with pytest.raises(ValueError, match="now_frames"):
+        IVM(now_frames=0)

@@ -15,6 +15,7 @@ from ._evaluate import evaluate as evaluate
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_predict_proba as ivm_predict_proba
+from ._ivm import now_vectors as now_vectors
 from ._prediction import HumanPrediction as HumanPrediction
 from ._predictor import IntentionPredictor as IntentionPredictor
 from ._predictor import PredictorConfig as PredictorConfig
@@ -28,6 +29,7 @@ __all__ = [
     "IVM",
     "IVMParams",
     "ivm_predict_proba",
+    "now_vectors",
     "SPGP",
     "SPGPParams",
     "spgp_predict",

@@ -26,7 +26,18 @@ log-likelihood (or, with ``select_by="errors"``, the error count) picks the pair
 may be ragged (``lengths``, or a list of series; ``_series``), and are scaled by
 ``standardize`` ("global" by default: one scale for all channels).
 
-The default kernel is the normalised global alignment kernel (PSD). The plain DTW kernel
+The kernel is a convex sum of a series kernel and a current-pose term,
+
+    K(x, y) = (1 - w) K_series(x, y) + w exp(-||n(x) - n(y)||^2 / (2 s_n^2)),
+
+where n(x) is the mean of the last ``now_frames`` frames (``now_vectors``). Alignment
+kernels weigh every frame alike, but early in an action the latest frames carry most of
+the evidence (measured on reaches from their first third, by subject: the last frame
+alone beat whole-series GAK and 1-NN DTW). Both terms are PSD, so the sum is; w = 0 is
+the paper's kernel, and w is chosen by validation with the others (``now_grid``), the
+bandwidth s_n scaled with sigma from its own median-distance heuristic.
+
+The default series kernel is the normalised global alignment kernel (PSD). The plain DTW kernel
 ``exp(-(DTW / s)^2)`` is available but is not PSD in general: its training Gram gets the
 negative eigenvalues clipped, with a warning.
 """
@@ -47,7 +58,7 @@ from tqdm.auto import tqdm
 from .. import kernels
 from ._series import as_padded, scaling
 
-__all__ = ["IVM", "IVMParams", "ivm_predict_proba"]
+__all__ = ["IVM", "IVMParams", "ivm_predict_proba", "now_vectors"]
 
 
 @jax.tree_util.register_dataclass
@@ -71,6 +82,14 @@ class IVMParams:
     """(C,) log class-prior ratio added to the logits (``class_prior`` of fit; None: 0)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
     """"gak" or "dtw" (static)."""
+    import_now: jax.Array | None = None
+    """(M, d) current-pose vectors of the import windows (``now_vectors``; None: no term)."""
+    now_weight: jax.Array | None = None
+    """() weight w of the current-pose term in the kernel (0: the series kernel alone)."""
+    now_sigma: jax.Array | None = None
+    """() bandwidth of the current-pose SE term."""
+    now_frames: int = field(metadata=dict(static=True), default=1)
+    """Frames averaged into the current-pose vector (static)."""
 
 
 @partial(jax.jit, static_argnames="kernel")
@@ -79,6 +98,29 @@ def _gram(X, Y, sigma, kernel: str, x_lengths=None, y_lengths=None):
         return kernels.gak_matrix(X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths)
     D = kernels.dtw_matrix(X, Y, x_lengths=x_lengths, y_lengths=y_lengths)
     return jnp.exp(-((D / sigma) ** 2))
+
+
+def now_vectors(Z, lengths, n_frames: int):
+    """(n, d) current pose of each series: the mean of its last ``n_frames`` valid frames.
+
+    Args:
+      Z: (n, T, d) (standardised) series.
+      lengths: (n,) int lengths, or None (all T).
+      n_frames: frames averaged (clipped to each series' length).
+    """
+    n, T = Z.shape[:2]
+    L = jnp.full((n,), T, jnp.int32) if lengths is None else jnp.asarray(lengths, jnp.int32)
+    k = jnp.arange(n_frames)
+    idx = jnp.clip(L[:, None] - 1 - k[None, :], 0, T - 1)  # (n, n_frames)
+    use = (k[None, :] < L[:, None]).astype(Z.dtype)
+    frames = jnp.take_along_axis(Z, idx[..., None], axis=1)  # (n, n_frames, d)
+    return jnp.sum(frames * use[..., None], 1) / jnp.sum(use, 1, keepdims=True)
+
+
+def _now_gram(A, B, sigma):
+    """SE kernel exp(-||a - b||^2 / (2 sigma^2)) between (n, d) and (m, d) vectors."""
+    d2 = jnp.sum(A**2, 1)[:, None] + jnp.sum(B**2, 1)[None, :] - 2.0 * A @ B.T
+    return jnp.exp(-jnp.maximum(d2, 0.0) / (2.0 * sigma**2))
 
 
 def ivm_predict_proba(params: IVMParams, X, lengths=None):
@@ -99,6 +141,10 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
             else li
         )
     K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
+    if params.now_weight is not None:  # the current-pose term (IVM docstring)
+        Kn = _now_gram(now_vectors(Z, lengths, params.now_frames), params.import_now,
+                       params.now_sigma)  # fmt: skip
+        K = (1.0 - params.now_weight) * K + params.now_weight * Kn
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
     if params.logit_shift is not None:
@@ -224,6 +270,10 @@ class IVM:
       lam_grid: regularisers tried (a warm-started path).
       select_by: "nll" (default: the held-out negative log-likelihood, a proper and
         smooth score) or "errors" (fewest held-out errors, ties broken by the NLL).
+      now_weight: weight w of the current-pose term; ``None`` (default) picks it by
+        validation among ``now_grid`` (0 is the series kernel alone).
+      now_grid: weights tried.
+      now_frames: frames averaged into the current-pose vector.
       progress: show a progress bar while fitting.
       seed: seed of the folds and of the bandwidth heuristic.
 
@@ -257,6 +307,9 @@ class IVM:
         sigma_grid=(0.5, 1.0, 2.0),
         lam_grid=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6),
         select_by="nll",
+        now_weight=None,
+        now_grid=(0.0, 0.5, 0.75, 1.0),
+        now_frames=1,
         progress=False,
         seed=0,
     ):
@@ -276,6 +329,14 @@ class IVM:
         self.standardize, self.cv_folds = standardize, cv_folds
         self.sigma_grid, self.lam_grid = tuple(sigma_grid), tuple(sorted(lam_grid, reverse=True))
         self.progress, self.seed = progress, seed
+        grid = tuple(float(w) for w in now_grid)
+        if now_weight is not None:
+            grid = (float(now_weight),)
+        if not grid or not all(0.0 <= w <= 1.0 for w in grid):
+            raise ValueError(f"now_weight and now_grid must lie in [0, 1], got {grid}.")
+        if int(now_frames) < 1:
+            raise ValueError(f"now_frames must be >= 1, got {now_frames}.")
+        self.now_weight, self.now_grid, self.now_frames = now_weight, grid, int(now_frames)
 
     # ---- fitting ------------------------------------------------------------------
 
@@ -325,15 +386,16 @@ class IVM:
             val = ((Xv - mean) / scale, lv, np.searchsorted(self.classes_, yv))
         t0 = time.perf_counter()
         with jax.enable_x64(True):
-            sigma, lam = self._select(Z, lengths, yi, groups, val)
+            sigma, lam, w, now_sigma = self._select(Z, lengths, yi, groups, val)
             self.selection_seconds_ = time.perf_counter() - t0
-            K = self._train_gram(Z, lengths, Z, lengths, sigma)
+            K = self._full_gram(Z, lengths, sigma, w, now_sigma)
             r = np.ones(n)
             idx, alpha, hist = self._grow(K, yi, r, lam, np.ones(n, bool))
-        self.sigma_, self.lam_ = sigma, lam
+        self.sigma_, self.lam_, self.now_weight_ = sigma, lam, w
         self.fit_seconds_ = time.perf_counter() - t0
         self.import_indices_ = idx
         self.objective_ = np.asarray(hist)
+        now = np.asarray(now_vectors(Z, lengths, self.now_frames))
         self.params_ = IVMParams(
             import_X=jnp.asarray(Z[idx], jnp.float32),
             alpha=jnp.asarray(alpha, jnp.float32),
@@ -343,6 +405,10 @@ class IVM:
             import_lengths=None if lengths is None else jnp.asarray(lengths[idx], jnp.int32),
             logit_shift=self._shift(class_prior, yi),
             kernel=self.kernel,
+            import_now=jnp.asarray(now[idx], jnp.float32),
+            now_weight=jnp.asarray(w, jnp.float32),
+            now_sigma=jnp.asarray(now_sigma, jnp.float32),
+            now_frames=self.now_frames,
         )
         return self
 
@@ -422,18 +488,47 @@ class IVM:
             return [np.flatnonzero(np.isin(groups, g)) for g in np.array_split(ug, k)]
         return [np.sort(f) for f in np.array_split(rng.permutation(n), self.cv_folds)]
 
-    def _select(self, Z, lengths, yi, groups, val):
-        """Bandwidth and regulariser: given values, or validation (see the module docstring)."""
+    def _now_gram(self, Z, lengths, sigma):
+        V = now_vectors(jnp.asarray(Z), lengths, self.now_frames)
+        return np.asarray(_now_gram(V, V, sigma), np.float64)
+
+    def _full_gram(self, Z, lengths, sigma, w, now_sigma):
+        """Training Gram of the kernel (1 - w) K_series + w K_now."""
+        K = self._train_gram(Z, lengths, Z, lengths, sigma) if w < 1.0 else 0.0
+        if w > 0.0:
+            K = (1.0 - w) * K + w * self._now_gram(Z, lengths, now_sigma)
+        return K
+
+    def _bases(self, Z, lengths):
+        """Heuristic bandwidths of the series kernel and of the current-pose term."""
         if self.kernel == "gak":
             base = kernels.gak_sigma(Z, seed=self.seed)
         else:
             D = np.asarray(kernels.dtw_matrix(Z, Z, x_lengths=lengths, y_lengths=lengths))
             base = float(np.median(D[np.triu_indices(len(Z), 1)]))
-        sigmas = [self.sigma] if self.sigma is not None else [base * f for f in self.sigma_grid]
+        V = np.asarray(now_vectors(jnp.asarray(Z), lengths, self.now_frames))
+        d = np.sqrt(((V[:, None] - V[None]) ** 2).sum(-1))[np.triu_indices(len(V), 1)]
+        base_now = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
+        return base, base_now
+
+    def _select(self, Z, lengths, yi, groups, val):
+        """Bandwidth, regulariser and current-pose weight (see the module docstring).
+
+        Returns ``(sigma, lam, w, now_sigma)``. One bandwidth multiplier f scales both
+        heuristics. With several weights the search is coordinate-wise: every weight at
+        the middle multiplier, then every multiplier at the best weight.
+        """
+        base, base_now = self._bases(Z, lengths)
+        mults = [self.sigma / base] if self.sigma is not None else list(self.sigma_grid)
         lams = [self.lam] if self.lam is not None else list(self.lam_grid)
+        ws = list(self.now_grid)
         self.selection_ = None
-        if len(sigmas) == 1 and len(lams) == 1:
-            return float(sigmas[0]), float(lams[0])
+
+        def result(f, lam, w):
+            return float(base * f), float(lam), float(w), float(base_now * f)
+
+        if len(mults) == 1 and len(lams) == 1 and len(ws) == 1:
+            return result(mults[0], lams[0], ws[0])
         n = len(Z)
         if val is not None:
             Zv, lv, yv = val
@@ -453,14 +548,21 @@ class IVM:
             Zall, lall, yall = Z, lengths, yi
             splits = [f for f in self._folds(n, yi, groups)]
         N = len(Zall)
-        scores = {}
+        Yj = jnp.asarray(np.eye(len(self.classes_))[yall])
         mid = lams[len(lams) // 2]
-        for s in sigmas:
-            K = self._train_gram(Zall, lall, Zall, lall, s)
-            Kj, Yj = jnp.asarray(K), jnp.asarray(np.eye(len(self.classes_))[yall])
-            for f in splits:
+        scores, series, now = {}, {}, {}
+
+        def score(f, w):
+            if w < 1.0 and f not in series:
+                series[f] = self._train_gram(Zall, lall, Zall, lall, base * f)
+            if w > 0.0 and f not in now:
+                now[f] = self._now_gram(Zall, lall, base_now * f)
+            K = (1.0 - w) * series[f] if w < 1.0 else 0.0
+            K = K + w * now[f] if w > 0.0 else K
+            Kj = jnp.asarray(K)
+            for fold in splits:
                 train = np.arange(N) < n  # the validation rows are never trained on
-                train[f] = False
+                train[fold] = False
                 if len(np.unique(yall[train])) < len(self.classes_):
                     continue
                 r = train.astype(np.float64)
@@ -468,24 +570,42 @@ class IVM:
                 mask = np.ones(len(idx))
                 for lam in lams:  # a warm-started regularisation path on this import set
                     alpha, _ = self._refit(Kj, idx, mask, alpha, Yj, jnp.asarray(r), lam, 4)
-                    got = np.array(_heldout_score(K, f, idx, alpha, yall))
-                    key = (float(s), float(lam))
+                    got = np.array(_heldout_score(K, fold, idx, alpha, yall))
+                    key = (float(f), float(lam), float(w))
                     scores[key] = scores.get(key, 0.0) + got
+
+        def best(keys):
+            if self.select_by == "nll":
+                return min(keys, key=lambda k: scores[k][1])
+            return min(keys, key=lambda k: tuple(scores[k]))  # errors, then NLL
+
+        f_mid = mults[len(mults) // 2]
+        for w in ws:
+            score(f_mid, w)
+        if scores and len(ws) > 1:
+            ws = [best(list(scores))[2]]
+        for f in mults:
+            if f != f_mid:
+                score(f, ws[0])
         if not scores:
             # documented fallback: no fold can score (a class lives in one subject only)
-            sigma = self.sigma if self.sigma is not None else base
+            f = mults[0] if self.sigma is not None else 1.0
             lam = self.lam if self.lam is not None else lams[len(lams) // 2]
+            w = ws[len(ws) // 2] if self.now_weight is None else self.now_weight
             warnings.warn(
                 "IVM: every validation fold lacks a class in its training part, so the "
-                f"bandwidth ({sigma:.3g}, the heuristic) and lam ({lam:g}, the middle of "
-                "lam_grid) were not validated; pass sigma and lam, or more data per class.",
+                f"bandwidth ({base * f:.3g}, the heuristic), lam ({lam:g}, the middle of "
+                f"lam_grid) and now_weight ({w:g}) were not validated; pass sigma, lam "
+                "and now_weight, or more data per class.",
                 stacklevel=3,
             )
-            return float(sigma), float(lam)
-        self.selection_ = {k: dict(errors=int(v[0]), nll=float(v[1])) for k, v in scores.items()}
-        if self.select_by == "nll":
-            return min(scores, key=lambda k: scores[k][1])
-        return min(scores, key=lambda k: tuple(scores[k]))  # errors, then NLL
+            return result(f, lam, w)
+        self.selection_ = {
+            (base * k[0], k[1], k[2]): dict(errors=int(v[0]), nll=float(v[1]))
+            for k, v in scores.items()
+        }
+        f, lam, w = best(list(scores))
+        return result(f, lam, w)
 
     # ---- prediction -----------------------------------------------------------------
 

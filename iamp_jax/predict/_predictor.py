@@ -91,8 +91,9 @@ from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
-PREDICTOR_FORMAT_VERSION = 3
-"""3: window-only features with relative positions, the damped-velocity prior (gains);
+PREDICTOR_FORMAT_VERSION = 4
+"""4: the IVM's current-pose kernel term (import vectors, weight, bandwidth);
+3: window-only features with relative positions, the damped-velocity prior (gains);
 2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
 _KIND = "iamp_jax.IntentionPredictor"
 
@@ -111,6 +112,9 @@ class PredictorConfig:
     ivm_sigma: float | None = None
     ivm_lam: float | None = None
     ivm_max_import: int = 60
+    ivm_now_weight: float | None = None
+    """Weight of the IVM's current-pose kernel term (``IVM(now_weight=)``); None: chosen
+    by validation across subjects."""
     ivm_cv_folds: int = 3
     """Cross-validation folds of the IVM's hyperparameter search (by subject)."""
     max_windows: int = 400
@@ -341,6 +345,7 @@ class IntentionPredictor:
                     max_import=cfg.ivm_max_import,
                     standardize=groups,
                     cv_folds=cfg.ivm_cv_folds,
+                    now_weight=cfg.ivm_now_weight,
                     seed=cfg.seed,
                 ).fit(
                     W.F_prev[sel],
@@ -533,6 +538,7 @@ class IntentionPredictor:
                     has_ivm=m.ivm is not None,
                     ivm_kernel=None if m.ivm is None else m.ivm.kernel,
                     ivm_shift=m.ivm is not None and m.ivm.logit_shift is not None,
+                    ivm_now_frames=None if m.ivm is None else m.ivm.now_frames,
                     spgp_kernel=m.spgp.kernel,
                 )
             )
@@ -589,7 +595,19 @@ def _template(st) -> _StateModel:
     z = jnp.zeros(())
     shift = z if st.get("ivm_shift") else None
     ivm = (
-        IVMParams(z, z, z, z, z, logit_shift=shift, kernel=st["ivm_kernel"])
+        IVMParams(
+            z,
+            z,
+            z,
+            z,
+            z,
+            logit_shift=shift,
+            kernel=st["ivm_kernel"],
+            import_now=z,
+            now_weight=z,
+            now_sigma=z,
+            now_frames=st["ivm_now_frames"],
+        )  # fmt: skip
         if st["has_ivm"]
         else None
     )
