@@ -125,7 +125,9 @@ def _train(args) -> int:
     db = human.MotionDatabase(tuple(demos), human.KINECT_UPPER_10)
     cfg = PredictorConfig(progress=True)
     if args.quick:
-        cfg = PredictorConfig(spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3)
+        cfg = PredictorConfig(
+            spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.0
+        )
     pred = IntentionPredictor().fit(db, cfg)
     path = pred.save(args.out)
     print(f"predictor of {len(pred.action_names_)} actions saved to {path}")

@@ -18,7 +18,9 @@ from iamp_jax.planner import human_spheres
 from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate, spgp_predict
 from iamp_jax.predict._calibration import coverage, hdr_level
 
-CFG = PredictorConfig(spgp_steps=25, ivm_sigma=5.0, ivm_lam=1e-3, max_windows=80, progress=False)
+CFG = PredictorConfig(
+    spgp_steps=25, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.0, max_windows=80, progress=False
+)
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,9 @@ import pytest
 from iamp_jax.human import synthetic
 from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate
 
-CFG = PredictorConfig(spgp_steps=40, ivm_sigma=5.0, ivm_lam=1e-3, max_windows=120, progress=False)
+CFG = PredictorConfig(
+    spgp_steps=40, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.5, max_windows=120, progress=False
+)
 
 
 @pytest.fixture(scope="module")

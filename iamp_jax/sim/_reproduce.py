@@ -78,13 +78,21 @@ class ReproduceConfig:
 
     @classmethod
     def quick(cls, **overrides) -> ReproduceConfig:
-        """One seed, a small predictor and short episodes (about a minute a row)."""
+        """One seed, a small predictor and short episodes (about a minute a row).
+
+        The predictor's IVMs take fixed hyperparameters (sigma 5, lam 1e-3, the series
+        kernel alone), so no hyperparameter search runs."""
         base = dict(
             seeds=1,
             train_subjects=3,
             train_demos=2,
             predictor=PredictorConfig(
-                spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, progress=False
+                spgp_steps=20,
+                max_windows=80,
+                ivm_sigma=5.0,
+                ivm_lam=1e-3,
+                ivm_now_weight=0.0,
+                progress=False,
             ),
             q_episodes=200,
             loop=LoopConfig(max_time_s=45.0),
