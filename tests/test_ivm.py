@@ -158,6 +158,14 @@ def test_pure_current_pose_kernel_ignores_earlier_frames():
     Y = X.copy()
     Y[:, :-1] += rng.normal(size=Y[:, :-1].shape).astype(np.float32)
     np.testing.assert_allclose(clf.predict_proba(X), clf.predict_proba(Y), atol=1e-6)
+    # with the current-pose vector on channel 0 only, channel 1 is ignored everywhere
+    only0 = IVM(sigma=2.0, lam=1e-3, now_weight=1.0, now_channels=[0], max_import=10)
+    only0.fit(Xtr, ytr)
+    W = X.copy()
+    W[..., 1] += 3.0 * rng.normal(size=W[..., 1].shape).astype(np.float32)
+    np.testing.assert_allclose(only0.predict_proba(X), only0.predict_proba(W), atol=1e-6)
+    with pytest.raises(ValueError, match="now_channels"):
+        IVM(sigma=2.0, lam=1e-3, now_channels=[5]).fit(Xtr, ytr)
     with pytest.raises(ValueError, match="now_weight"):
         IVM(now_weight=1.5)
     with pytest.raises(ValueError, match="now_frames"):

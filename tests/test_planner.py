@@ -408,3 +408,19 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     np.testing.assert_allclose(
         np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
     )
+
+
+def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, result):
+    assert int(result.iterations) == CFG.n_iters  # off by default: every iteration runs
+    cfg = dataclasses.replace(CFG, stop_every=10, stop_tol=0.05)
+    early = iamp.plan(problem, config=cfg)
+    assert early.status_name == "ok"
+    assert 20 <= int(early.iterations) < CFG.n_iters  # at least two blocks, then converged
+    assert float(early.max_bound) <= 1 - 0.95 and float(early.clearance) >= 0
+    # stop_tol 0 never counts as converged unless the cost stopped moving at all
+    never = iamp.plan(problem, config=dataclasses.replace(cfg, stop_tol=-0.0))
+    assert int(never.iterations) >= int(early.iterations)
+    with pytest.raises(ValueError, match="stop_every"):
+        PlannerConfig(n_iters=60, stop_every=7)
+    with pytest.raises(ValueError, match="stop_tol"):
+        PlannerConfig(stop_tol=-1.0)

@@ -154,8 +154,8 @@ def plan(
         )
     else:
         run = functools.partial(_optimise, config=config)
-    trajs, costs, checks = run(prob, factors, x0, tuning)
-    return _choose(problem, prob, valid, trajs, costs, checks)
+    trajs, costs, checks, iterations = run(prob, factors, x0, tuning)
+    return _choose(problem, prob, valid, trajs, costs, checks, jnp.max(iterations))
 
 
 def _sanitise(problem: PlanningProblem, config: PlannerConfig):
@@ -196,7 +196,7 @@ def _sanitise(problem: PlanningProblem, config: PlannerConfig):
     return prob, valid
 
 
-def _choose(problem, prob, valid, trajs, costs, checks) -> PlanResult:
+def _choose(problem, prob, valid, trajs, costs, checks, iterations) -> PlanResult:
     """The cheapest feasible start, else the least violating one (``plan``'s result)."""
     feasible = checks.feasible & valid
     score = jnp.where(feasible, costs, jnp.inf)
@@ -217,6 +217,7 @@ def _choose(problem, prob, valid, trajs, costs, checks) -> PlanResult:
         costs=jnp.nan_to_num(costs, nan=jnp.inf),
         feasible=feasible,
         best=best.astype(jnp.int32),
+        iterations=jnp.asarray(iterations, jnp.int32),
     )
 
 
@@ -267,4 +268,4 @@ def result(
     tuning = tuning or PlannerTuning.create(config)
     prob, valid = _sanitise(problem, config)
     program = _Program(prob, human_factors(prob, config), tuning, config)
-    return _choose(problem, prob, valid, *program.finish(state))
+    return _choose(problem, prob, valid, *program.finish(state), state.iteration)

@@ -117,6 +117,15 @@ class PlannerConfig:
     Plain Adam moves every waypoint by about the learning rate whatever its gradient,
     which leaves zig-zags of order lr / dt^2 in the accelerations. The steps in z are
     smaller per waypoint than plain steps of the same rate: use a larger rate (0.1-0.2)."""
+    stop_every: int = 0
+    """Early stopping (0: off, run all ``n_iters``). Otherwise the starts are verified
+    after every block of this many iterations (``n_iters`` must be a multiple), and the
+    optimisation stops once some start is feasible and the cheapest feasible cost fell by
+    less than ``stop_tol`` (relative) over the last block; ``n_iters`` is the most it
+    runs. ``PlanResult.iterations`` says how many ran."""
+    stop_tol: float = 0.02
+    """Relative decrease of the cheapest feasible cost over a block that counts as
+    converged (``stop_every``)."""
     window: tuple[int, int] | None = None
     """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""
     milestone_std: float = 0.6
@@ -164,6 +173,13 @@ class PlannerConfig:
             raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
         if not isinstance(self.covariant, bool):
             raise ValueError(f"covariant must be True or False, got {self.covariant!r}.")
+        if self.stop_every < 0 or (self.stop_every and self.n_iters % self.stop_every):
+            raise ValueError(
+                f"stop_every must be 0 (off) or a positive divisor of n_iters "
+                f"({self.n_iters}), got {self.stop_every}."
+            )
+        if not self.stop_tol >= 0.0:
+            raise ValueError(f"stop_tol must be >= 0, got {self.stop_tol}.")
         if not 0.0 < self.lr_decay <= 1.0:
             raise ValueError(f"lr_decay must lie in (0, 1], got {self.lr_decay}.")
         if self.risk not in ("body", "pair"):
@@ -412,6 +428,9 @@ class PlanResult:
     """(n_starts,) bool per start."""
     best: jax.Array
     """() index of the chosen start."""
+    iterations: jax.Array | None = None
+    """() int iterations run (fewer than ``n_iters`` when ``stop_every`` stopped early;
+    with starts sharded over devices, the most any shard ran)."""
 
     @property
     def ok(self) -> bool:

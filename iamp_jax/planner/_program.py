@@ -148,6 +148,35 @@ class _Program:
 
 def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConfig):
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
-    (K,) and the ``verify`` checks of each."""
+    (K,), the ``verify`` checks of each and the iterations run (1,).
+
+    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop``,
+    verified after each, until the cheapest feasible cost stops falling."""
     program = _Program(prob, factors, tuning, config)
-    return program.finish(program.run(program.init(x0), config.n_iters))
+    B = config.stop_every
+    if not B or B >= config.n_iters:
+        state = program.run(program.init(x0), config.n_iters)
+        return (*program.finish(state), state.iteration[None])
+
+    def best(out):
+        _, costs, checks = out
+        return jnp.min(jnp.where(checks.feasible, costs, jnp.inf))
+
+    def more(carry):
+        state, _, _, done = carry
+        return ~done & (state.iteration < config.n_iters)
+
+    def body(carry):  # one block, then verify: the loop compiles each once
+        state, _, prev, _ = carry
+        state = program.run(state, B)
+        out = program.finish(state)
+        now = best(out)
+        done = jnp.isfinite(now) & (prev - now <= config.stop_tol * jnp.abs(now))
+        return state, out, now, done
+
+    state = program.init(x0)
+    shapes = jax.eval_shape(program.finish, state)  # placeholders until the first block
+    out = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    carry = (state, out, jnp.asarray(jnp.inf, x0.dtype), jnp.zeros((), bool))
+    state, out, _, _ = jax.lax.while_loop(more, body, carry)
+    return (*out, state.iteration[None])

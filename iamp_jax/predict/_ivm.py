@@ -90,6 +90,8 @@ class IVMParams:
     """() bandwidth of the current-pose SE term."""
     now_frames: int = field(metadata=dict(static=True), default=1)
     """Frames averaged into the current-pose vector (static)."""
+    now_mask: jax.Array | None = None
+    """(d,) 1 for the channels of the current-pose vector, 0 for those left out."""
 
 
 @partial(jax.jit, static_argnames="kernel")
@@ -142,8 +144,9 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
         )
     K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
     if params.now_weight is not None:  # the current-pose term (IVM docstring)
-        Kn = _now_gram(now_vectors(Z, lengths, params.now_frames), params.import_now,
-                       params.now_sigma)  # fmt: skip
+        V = now_vectors(Z, lengths, params.now_frames)
+        V = V if params.now_mask is None else V * params.now_mask
+        Kn = _now_gram(V, params.import_now, params.now_sigma)
         K = (1.0 - params.now_weight) * K + params.now_weight * Kn
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
@@ -274,6 +277,9 @@ class IVM:
         validation among ``now_grid`` (0 is the series kernel alone).
       now_grid: weights tried.
       now_frames: frames averaged into the current-pose vector.
+      now_channels: optional (d,) bool mask (or int indices) of the channels the
+        current-pose vector uses (e.g. positions, not the noisier accelerations); None:
+        all.
       progress: show a progress bar while fitting.
       seed: seed of the folds and of the bandwidth heuristic.
 
@@ -310,6 +316,7 @@ class IVM:
         now_weight=None,
         now_grid=(0.0, 0.5, 0.75, 1.0),
         now_frames=1,
+        now_channels=None,
         progress=False,
         seed=0,
     ):
@@ -337,6 +344,7 @@ class IVM:
         if int(now_frames) < 1:
             raise ValueError(f"now_frames must be >= 1, got {now_frames}.")
         self.now_weight, self.now_grid, self.now_frames = now_weight, grid, int(now_frames)
+        self.now_channels = None if now_channels is None else np.asarray(now_channels)
 
     # ---- fitting ------------------------------------------------------------------
 
@@ -372,6 +380,7 @@ class IVM:
                 raise ValueError(f"groups must have shape ({n},), got {groups.shape}.")
         mean, scale = scaling(X, lengths, self.standardize)
         Z = (X - mean) / scale
+        self._mask = self._now_mask(X.shape[-1])
         val = None
         if validation is not None:
             Xv, yv, *lv = validation
@@ -395,7 +404,7 @@ class IVM:
         self.fit_seconds_ = time.perf_counter() - t0
         self.import_indices_ = idx
         self.objective_ = np.asarray(hist)
-        now = np.asarray(now_vectors(Z, lengths, self.now_frames))
+        now = np.asarray(now_vectors(Z, lengths, self.now_frames)) * self._mask
         self.params_ = IVMParams(
             import_X=jnp.asarray(Z[idx], jnp.float32),
             alpha=jnp.asarray(alpha, jnp.float32),
@@ -409,6 +418,7 @@ class IVM:
             now_weight=jnp.asarray(w, jnp.float32),
             now_sigma=jnp.asarray(now_sigma, jnp.float32),
             now_frames=self.now_frames,
+            now_mask=jnp.asarray(self._mask, jnp.float32),
         )
         return self
 
@@ -488,8 +498,26 @@ class IVM:
             return [np.flatnonzero(np.isin(groups, g)) for g in np.array_split(ug, k)]
         return [np.sort(f) for f in np.array_split(rng.permutation(n), self.cv_folds)]
 
+    def _now_mask(self, d):
+        """(d,) 0/1 channel mask of the current-pose vector (``now_channels``)."""
+        c = self.now_channels
+        if c is None:
+            return np.ones(d)
+        if c.dtype == bool:
+            if c.shape != (d,) or not c.any():
+                raise ValueError(f"now_channels must be a ({d},) bool mask with a True entry.")
+            return c.astype(np.float64)
+        if c.ndim != 1 or len(c) == 0 or c.min() < 0 or c.max() >= d:
+            raise ValueError(f"now_channels must index channels in [0, {d}), got {c}.")
+        mask = np.zeros(d)
+        mask[c] = 1.0
+        return mask
+
+    def _now_vectors(self, Z, lengths):
+        return np.asarray(now_vectors(jnp.asarray(Z), lengths, self.now_frames)) * self._mask
+
     def _now_gram(self, Z, lengths, sigma):
-        V = now_vectors(jnp.asarray(Z), lengths, self.now_frames)
+        V = jnp.asarray(self._now_vectors(Z, lengths))
         return np.asarray(_now_gram(V, V, sigma), np.float64)
 
     def _full_gram(self, Z, lengths, sigma, w, now_sigma):
@@ -506,7 +534,7 @@ class IVM:
         else:
             D = np.asarray(kernels.dtw_matrix(Z, Z, x_lengths=lengths, y_lengths=lengths))
             base = float(np.median(D[np.triu_indices(len(Z), 1)]))
-        V = np.asarray(now_vectors(jnp.asarray(Z), lengths, self.now_frames))
+        V = self._now_vectors(Z, lengths)
         d = np.sqrt(((V[:, None] - V[None]) ** 2).sum(-1))[np.triu_indices(len(V), 1)]
         base_now = float(np.median(d[d > 0])) if np.any(d > 0) else 1.0
         return base, base_now

@@ -115,6 +115,10 @@ class PredictorConfig:
     ivm_now_weight: float | None = None
     """Weight of the IVM's current-pose kernel term (``IVM(now_weight=)``); None: chosen
     by validation across subjects."""
+    ivm_now_groups: tuple[str, ...] = ("positions", "offsets")
+    """Feature groups (``human.feature_groups``) in the current-pose vector; the
+    velocities and accelerations of a single frame are too noisy to compare. Empty: no
+    current-pose term."""
     ivm_cv_folds: int = 3
     """Cross-validation folds of the IVM's hyperparameter search (by subject)."""
     max_windows: int = 400
@@ -321,9 +325,12 @@ class IntentionPredictor:
         _, self.velocity_frames_, gain, prior = best
         disp = (W.xi_next - W.xi_now[:, None]).reshape(len(cur), -1)
         resid = (W.xi_next - prior).reshape(len(cur), -1)
-        groups, _ = feature_groups(
+        groups, group_names = feature_groups(
             fc, db.skeleton.n_joints, len(db.skeleton.hands), 0 if objects is None else len(objects)
         )
+        now_ids = [k for k, g in enumerate(group_names) if g in cfg.ivm_now_groups]
+        now_channels = np.isin(groups, now_ids) if now_ids else None
+        now_weight = cfg.ivm_now_weight if now_ids else 0.0  # no group: no current-pose term
         self.coherence_ = TemporalCoherence(A).fit([d.labels for d in db])
         keys = [progress_key(p) for p in prog]
         rng = np.random.default_rng(cfg.seed)
@@ -345,7 +352,8 @@ class IntentionPredictor:
                     max_import=cfg.ivm_max_import,
                     standardize=groups,
                     cv_folds=cfg.ivm_cv_folds,
-                    now_weight=cfg.ivm_now_weight,
+                    now_weight=now_weight,
+                    now_channels=now_channels,
                     seed=cfg.seed,
                 ).fit(
                     W.F_prev[sel],
