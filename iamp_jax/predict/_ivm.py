@@ -142,12 +142,19 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
             if li is None
             else li
         )
-    K = _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
-    if params.now_weight is not None:  # the current-pose term (IVM docstring)
+
+    def series():
+        return _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
+
+    if params.now_weight is None:
+        K = series()
+    else:  # the current-pose term (IVM docstring)
         V = now_vectors(Z, lengths, params.now_frames)
         V = V if params.now_mask is None else V * params.now_mask
-        Kn = _now_gram(V, params.import_now, params.now_sigma)
-        K = (1.0 - params.now_weight) * K + params.now_weight * Kn
+        Kn = _now_gram(V, params.import_now, params.now_sigma).astype(Z.dtype)
+        w = params.now_weight
+        # w = 1 skips the alignment kernel (a select, computing both, under a batched vmap)
+        K = jax.lax.cond(w >= 1.0, lambda: Kn, lambda: (1.0 - w) * series() + w * Kn)
     f = K @ params.alpha
     f = jnp.concatenate([jnp.zeros((f.shape[0], 1), f.dtype), f], axis=1)
     if params.logit_shift is not None:
