@@ -615,6 +615,7 @@ def _template(st) -> _StateModel:
             now_weight=z,
             now_sigma=z,
             now_frames=st["ivm_now_frames"],
+            now_mask=z,
         )  # fmt: skip
         if st["has_ivm"]
         else None
