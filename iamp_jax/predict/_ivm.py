@@ -411,7 +411,7 @@ class IVM:
         self.fit_seconds_ = time.perf_counter() - t0
         self.import_indices_ = idx
         self.objective_ = np.asarray(hist)
-        now = np.asarray(now_vectors(Z, lengths, self.now_frames)) * self._mask
+        now = self._now_vectors(Z, lengths)
         self.params_ = IVMParams(
             import_X=jnp.asarray(Z[idx], jnp.float32),
             alpha=jnp.asarray(alpha, jnp.float32),
