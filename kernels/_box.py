@@ -43,8 +43,8 @@ after mapping ``(a, b) -> (-b, -a)`` when ``a + b > 0``, with ``log_ndtr`` and a
 eigen-solve (``_eigh3``) is backward stable: its ``U diag(s^2) U^T`` equals ``S`` up to a few
 ulps of ``||S||``, so the bounds are rigorous up to floating-point rounding; eigenvalues of
 full covariances below ``16 eps lambda_max`` (pure rounding noise) are raised to that floor.
-Gradients flow to ``mu`` and ``center`` (autodiff of ``log_ndtr``, finite everywhere,
-``mu == center`` included); the factors are constants.
+Gradients flow to ``mu`` and ``center`` (the analytic derivative of each interval, finite
+everywhere, ``mu == center`` included); the factors are constants.
 """
 
 from __future__ import annotations
@@ -135,13 +135,32 @@ def _log1mexp(d):
     return jnp.where(near, a, b)
 
 
+_LOG_SQRT_2PI = 0.9189385332046727
+
+
+@jax.custom_jvp
 def _log_ndtr_diff(a, b):
-    """``log(Phi(b) - Phi(a))`` for standardised ``a <= b``, computed in the shared tail."""
+    """``log(Phi(b) - Phi(a))`` for standardised ``a <= b``, computed in the shared tail.
+
+    Its derivatives are analytic, ``d/db = phi(b) / (Phi(b) - Phi(a)) = exp(log phi(b) - f)``
+    and ``d/da = -exp(log phi(a) - f)`` with ``f`` the value, so the backward pass costs two
+    exps instead of the autodiff of two ``log_ndtr`` (all of whose branches XLA evaluates).
+    """
     flip = a + b > 0
     lo, hi = jnp.where(flip, -b, a), jnp.where(flip, -a, b)
     lhi = log_ndtr(hi)
     d = jnp.minimum(log_ndtr(lo) - lhi, -jnp.finfo(lhi.dtype).tiny)  # rounding up: still a bound
     return lhi + _log1mexp(d)
+
+
+@_log_ndtr_diff.defjvp
+def _log_ndtr_diff_jvp(primals, tangents):
+    a, b = primals
+    da, db = tangents
+    f = _log_ndtr_diff(a, b)
+    ga = jnp.exp(-0.5 * a * a - _LOG_SQRT_2PI - f)
+    gb = jnp.exp(-0.5 * b * b - _LOG_SQRT_2PI - f)
+    return f, gb * db - ga * da
 
 
 def _log_interval(lo, hi, m, s):

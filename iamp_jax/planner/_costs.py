@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from ..kernels import CovFactors
+from ..kernels._geometry import sq_dist
 from ._problem import PlannerConfig, PlannerTuning, PlanningProblem
 from ._verify import (
     derivatives,
@@ -94,7 +95,7 @@ def screen_merged(problem: PlanningProblem, spheres_w, means_w, factors: CovFact
     c, half_inv = jnp.max(c, axis=0), jnp.min(half_inv, axis=0)  # (Tw, H)
     centre = jnp.mean(means_w, axis=0)  # (Tw, H, 3)
     spread = jnp.max(jnp.linalg.norm(means_w - centre, axis=-1), axis=0)  # (Tw, H)
-    dist = jnp.sqrt(jnp.sum((centre[:, None] - spheres_w[:, :, None, :3]) ** 2, -1) + 1e-12)
+    dist = jnp.sqrt(sq_dist(centre[:, None], spheres_w[:, :, None, :3]) + 1e-12)
     d = jnp.maximum(dist - r - spread[:, None], 0.0)
     return log_vol + c[:, None] - half_inv[:, None] * d**2
 
@@ -125,12 +126,15 @@ def exact_pairs(problem: PlanningProblem, spheres_w, pairs: PairData, config, it
     gradient where a hypothesis' bound saturates.
     """
     h = problem.human
-    o = jnp.take_along_axis(spheres_w, pairs.robot_index[..., None], axis=1)  # (Tw, k, 4)
+    # the robot spheres of the pairs as a one-hot product: a gather here is fused into
+    # every consumer of ``o`` by XLA:CPU and made the gradient 2.5x slower (measured)
+    onehot = jax.nn.one_hot(pairs.robot_index, spheres_w.shape[1], dtype=spheres_w.dtype)
+    o = jnp.einsum("tkr,trc->tkc", onehot, spheres_w)  # (Tw, k, 4)
     r = o[..., 3] + pairs.radius  # (Tw, k)
     lb = pair_log_bounds(pairs.means, pairs.vol, pairs.box, o[..., :3], r, config, iters)
     logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
     mix = jax.nn.logsumexp(lb + logw, axis=0)
-    dist = jnp.sqrt(jnp.sum((pairs.means - o[None, ..., :3]) ** 2, -1) + 1e-12)
+    dist = jnp.sqrt(sq_dist(pairs.means, o[None, ..., :3]) + 1e-12)
     depth = jnp.sum(h.weights[:, None, None] * jnp.maximum(r - dist, 0.0) ** 2, axis=0)
     return mix, depth
 

@@ -118,13 +118,13 @@ class PlannerConfig:
     which leaves zig-zags of order lr / dt^2 in the accelerations. The steps in z are
     smaller per waypoint than plain steps of the same rate: use a larger rate (0.1-0.2)."""
     stop_every: int = 0
-    """Early stopping (0: off, run all ``n_iters``). Otherwise the starts are verified
-    after every block of this many iterations (``n_iters`` must be a multiple), and the
-    optimisation stops once some start is feasible and the cheapest feasible cost fell by
-    less than ``stop_tol`` (relative) over the last block; ``n_iters`` is the most it
-    runs. ``PlanResult.iterations`` says how many ran."""
+    """Early stopping (0: off, run all ``n_iters``). Otherwise the iterations run in
+    blocks of this many (``n_iters`` must be a multiple). After a block in which the
+    cheapest start's cost fell by less than ``stop_tol`` (relative), every start is
+    verified, and the optimisation stops if one is feasible; otherwise it goes on.
+    ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran."""
     stop_tol: float = 0.02
-    """Relative decrease of the cheapest feasible cost over a block that counts as
+    """Relative decrease of the cheapest start's cost over a block that counts as
     converged (``stop_every``)."""
     window: tuple[int, int] | None = None
     """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""

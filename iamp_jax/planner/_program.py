@@ -150,32 +150,34 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,), the ``verify`` checks of each and the iterations run (1,).
 
-    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop``,
-    verified after each, until the cheapest feasible cost stops falling."""
+    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop``.
+    After each block the starts' costs (one evaluation each, at the pairs already
+    selected) tell whether the cheapest has stopped falling; only then, or after the last
+    block, are the starts verified (``lax.cond``), and the loop ends once one is
+    feasible. A check of every start costs several iterations, so it runs about once."""
     program = _Program(prob, factors, tuning, config)
     B = config.stop_every
     if not B or B >= config.n_iters:
         state = program.run(program.init(x0), config.n_iters)
         return (*program.finish(state), state.iteration[None])
 
-    def best(out):
-        _, costs, checks = out
-        return jnp.min(jnp.where(checks.feasible, costs, jnp.inf))
-
     def more(carry):
         state, _, _, done = carry
         return ~done & (state.iteration < config.n_iters)
 
-    def body(carry):  # one block, then verify: the loop compiles each once
-        state, _, prev, _ = carry
+    def body(carry):  # one block; the loop compiles each piece once
+        state, out, prev, _ = carry
         state = program.run(state, B)
-        out = program.finish(state)
-        now = best(out)
-        done = jnp.isfinite(now) & (prev - now <= config.stop_tol * jnp.abs(now))
+        costs = jax.vmap(program.cost)(program.xs(state.z, state.anchor), state.active)
+        now = jnp.min(costs)
+        settled = prev - now <= config.stop_tol * jnp.abs(now)
+        last = state.iteration >= config.n_iters
+        out = jax.lax.cond(settled | last, lambda: program.finish(state), lambda: out)
+        done = (settled | last) & jnp.any(out[2].feasible)
         return state, out, now, done
 
     state = program.init(x0)
-    shapes = jax.eval_shape(program.finish, state)  # placeholders until the first block
+    shapes = jax.eval_shape(program.finish, state)  # placeholders until the first check
     out = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
     carry = (state, out, jnp.asarray(jnp.inf, x0.dtype), jnp.zeros((), bool))
     state, out, _, _ = jax.lax.while_loop(more, body, carry)

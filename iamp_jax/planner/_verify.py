@@ -39,6 +39,7 @@ import numpy as np
 
 from ..kernels import CovFactors, box_factors, cov_factors, log_bound_pairs, log_box_bound_pairs
 from ..kernels._collision import _LOG_2PI
+from ..kernels._geometry import sq_dist
 from ._problem import PlannerConfig, PlanningProblem
 
 __all__ = [
@@ -128,9 +129,7 @@ def static_distances(problem: PlanningProblem, spheres):
     """Clearances (..., R, O + B) of robot spheres (..., R, 4) to the static obstacles, m."""
     c, r = spheres[..., :3], spheres[..., 3]
     O = problem.obstacle_spheres
-    d_sph = (
-        jnp.sqrt(jnp.sum((c[..., None, :] - O[:, :3]) ** 2, -1) + 1e-12) - O[:, 3] - r[..., None]
-    )
+    d_sph = jnp.sqrt(sq_dist(c[..., None, :], O[:, :3]) + 1e-12) - O[:, 3] - r[..., None]
     d_box = box_sdf(c, problem.box_poses, problem.box_half) - r[..., None]
     return jnp.concatenate([d_sph, d_box], axis=-1)
 
@@ -216,7 +215,7 @@ def _screen(mu, vol: CovFactors, center, radius):
     Every point of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
     ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``."""
     log_n = log_peak(vol)  # (A, N, H)
-    dist = jnp.sqrt(jnp.sum((mu[:, :, None] - center[None, :, :, None]) ** 2, -1) + 1e-12)
+    dist = jnp.sqrt(sq_dist(mu[:, :, None], center[None, :, :, None]) + 1e-12)
     d = jnp.maximum(dist - radius[None], 0.0)  # (A, N, R, H)
     log_v = jnp.log(4.0 / 3.0 * jnp.pi) + 3.0 * jnp.log(radius)  # (N, R, H)
     return log_v[None] + log_n[:, :, None] - (0.5 / vol.fro)[:, :, None] * d**2

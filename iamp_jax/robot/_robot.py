@@ -467,8 +467,9 @@ class Robot:
         Args:
           spheres: (..., S, 4) from ``spheres``.
 
-        The pair differences are one constant (P, S) +1/-1 matrix product: XLA:CPU runs it
-        as one GEMM, 3x faster than gathering the pairs under vmap.
+        The pair differences are constant (P, S) +1/-1 matrix products, one per coordinate:
+        XLA:CPU runs each as one GEMM, 3x faster than gathering the pairs under vmap, and
+        no result carries a minor axis of size 3 (``kernels._geometry.sq_dist``).
         """
         if not self.self_pairs:
             return jnp.zeros(spheres.shape[:-2] + (0,), spheres.dtype)
@@ -479,9 +480,10 @@ class Robot:
         diff[rows, a], diff[rows, b] = 1.0, -1.0
         both[rows, a], both[rows, b] = 1.0, 1.0
         dt = spheres.dtype
-        d = jnp.einsum("ps,...sk->...pk", jnp.asarray(diff, dt), spheres[..., :3])
+        D = jnp.asarray(diff, dt)
+        d2 = sum(jnp.einsum("ps,...s->...p", D, spheres[..., i]) ** 2 for i in range(3))
         r = jnp.einsum("ps,...s->...p", jnp.asarray(both, dt), spheres[..., 3])
-        return jnp.sqrt(jnp.sum(d**2, -1) + 1e-12) - r
+        return jnp.sqrt(d2 + 1e-12) - r
 
 
 def _rot(R, v):
