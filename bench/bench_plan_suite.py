@@ -34,21 +34,22 @@ from iamp_jax.planner import PlannerConfig, crossing_problem, random_problem
 from iamp_jax.robot import fetch_arm, iiwa14
 
 T = 24
-REFERENCE = PlannerConfig(n_waypoints=T, n_starts=32, n_iters=100)
-_COV = dict(covariant=True, learning_rate=0.2, lr_decay=0.05)
+# the quality reference of issue 7/8: 32 starts x 100 iterations of plain Adam
+REFERENCE = PlannerConfig(
+    n_waypoints=T, n_starts=32, n_iters=100, covariant=False, learning_rate=0.05,
+    lr_decay=1.0, stop_every=0,
+)  # fmt: skip
+DEFAULT = PlannerConfig(n_waypoints=T)  # covariant, 8 starts, <= 40 iterations, early stop
 CONFIGS = {
-    "reference: 32 starts x 100 iterations": REFERENCE,
-    "reference, early stop every 10": dataclasses.replace(REFERENCE, stop_every=10),
-    "covariant 32 x 100": dataclasses.replace(REFERENCE, **_COV),
-    "covariant 32 x 100, early stop every 10": dataclasses.replace(
-        REFERENCE, stop_every=10, **_COV
+    "reference: 32 starts x 100 plain Adam": REFERENCE,
+    "covariant 32 x 100, no early stop": dataclasses.replace(
+        DEFAULT, n_starts=32, n_iters=100, stop_every=0
     ),
-    "covariant 16 x 60, early stop every 10": dataclasses.replace(
-        REFERENCE, n_starts=16, n_iters=60, stop_every=10, **_COV
-    ),
-    "covariant 8 x 40, early stop every 10": dataclasses.replace(
-        REFERENCE, n_starts=8, n_iters=40, stop_every=10, **_COV
-    ),
+    "default: covariant 8 x 40 (lr 0.05), early stop": DEFAULT,
+    "default, no early stop": dataclasses.replace(DEFAULT, stop_every=0),
+    "default with lr 0.2": dataclasses.replace(DEFAULT, learning_rate=0.2),
+    "default with 4 starts": dataclasses.replace(DEFAULT, n_starts=4),
+    "default with 16 starts": dataclasses.replace(DEFAULT, n_starts=16),
 }
 
 

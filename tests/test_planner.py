@@ -33,7 +33,10 @@ verify = jax.jit(_verify, static_argnames="config")
 initial_trajectories = jax.jit(_initial_trajectories, static_argnames="config")
 
 T = 16
-CFG = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60)
+# plain Adam, every iteration: the reference most tests below were written on (the
+# default is the covariant update with early stopping, tested on its own)
+PLAIN = dict(covariant=False, learning_rate=0.05, lr_decay=1.0, stop_every=0)
+CFG = PlannerConfig(n_waypoints=T, n_starts=8, n_iters=60, **PLAIN)
 
 
 @pytest.fixture(scope="module")
@@ -330,6 +333,19 @@ def test_smoothing_basis_against_numpy():
         iamp.planner.smoothing_basis(jnp.zeros((2,)))
 
 
+def test_default_config_plans_smoother_in_fewer_iterations(problem, result):
+    """The default (covariant update, 8 starts, at most 40 iterations, early stopping)
+    gives a verified plan, smoother (eq. 12 on the waypoints) than plain Adam's 60."""
+    res = iamp.plan(problem, config=PlannerConfig(n_waypoints=T))
+    assert res.status_name == "ok" and float(res.max_bound) <= 1 - 0.95
+    assert float(res.clearance) >= 0 and int(res.iterations) <= 40
+    acc = {}
+    for name, r in (("default", res), ("plain", result)):
+        _, a = derivatives(r.trajectory, problem.times, problem.qd_start)
+        acc[name] = float(jnp.mean(jnp.sum(a**2, -1)))
+    assert acc["default"] < 0.8 * acc["plain"], acc
+
+
 def test_covariant_update_is_smoother(problem):
     """Adam in the smoothness metric's coordinates gives a feasible plan with lower mean
     squared acceleration (eq. 12 on the waypoints) than plain Adam on the same problem."""
@@ -420,7 +436,11 @@ def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, res
     # stop_tol 0 never counts as converged unless the cost stopped moving at all
     never = iamp.plan(problem, config=dataclasses.replace(cfg, stop_tol=-0.0))
     assert int(never.iterations) >= int(early.iterations)
+    # blocks that do not divide n_iters: the last one is partial, never past n_iters
+    odd = iamp.plan(problem, config=dataclasses.replace(cfg, stop_every=7, stop_tol=-0.0))
+    assert odd.status_name == "ok"
+    assert int(odd.iterations) == CFG.n_iters or int(odd.iterations) % 7 == 0
     with pytest.raises(ValueError, match="stop_every"):
-        PlannerConfig(n_iters=60, stop_every=7)
+        PlannerConfig(n_iters=60, stop_every=-1)
     with pytest.raises(ValueError, match="stop_tol"):
         PlannerConfig(stop_tol=-1.0)

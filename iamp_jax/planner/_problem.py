@@ -99,27 +99,29 @@ class PlannerConfig:
 
     n_waypoints: int = 24
     """Trajectory points including start and goal."""
-    n_starts: int = 32
+    n_starts: int = 8
     """Initial trajectories (Theorem 2): the straight line plus random milestones."""
-    n_iters: int = 100
+    n_iters: int = 40
+    """The most iterations (early stopping, ``stop_every``, usually ends sooner)."""
     learning_rate: float = 0.05
-    """Adam step on joint angles, rad."""
-    lr_decay: float = 1.0
+    """Adam's step: in the smoothness coordinates with ``covariant`` (the default), on
+    joint angles (rad) without. On the 21 problems of ``bench/bench_plan_suite.py`` the
+    covariant update at 0.05 was both the fastest and the smoothest of 0.05 / 0.1 / 0.2."""
+    lr_decay: float = 0.05
     """Final learning rate as a fraction of ``learning_rate`` (cosine decay over the
     iterations; 1: constant). Adam's steps stay near the learning rate to the end, so at
     waypoint spacings of 0.1 s or less a constant rate leaves accelerations of order
     lr / dt^2; decaying it lets the last iterations settle inside tight limits."""
-    covariant: bool = False
+    covariant: bool = True
     """Take Adam's steps in the coordinates of the smoothness metric (CHOMP's covariant
     update): the interior waypoints are x0 + B z, optimised over z, with B = A^-1 (A the
     metric of the finite-difference accelerations on the problem's time grid,
     ``smoothing_basis``), so that a step moves smooth bumps instead of single waypoints.
     Plain Adam moves every waypoint by about the learning rate whatever its gradient,
-    which leaves zig-zags of order lr / dt^2 in the accelerations. The steps in z are
-    smaller per waypoint than plain steps of the same rate: use a larger rate (0.1-0.2)."""
-    stop_every: int = 0
+    which leaves zig-zags of order lr / dt^2 in the accelerations."""
+    stop_every: int = 10
     """Early stopping (0: off, run all ``n_iters``). Otherwise the iterations run in
-    blocks of this many (``n_iters`` must be a multiple). After a block in which the
+    blocks of this many (the last one partial if ``n_iters`` is not a multiple). After a block in which the
     cheapest start's cost fell by less than ``stop_tol`` (relative), every start is
     verified, and the optimisation stops if one is feasible; otherwise it goes on.
     ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran."""
@@ -173,10 +175,9 @@ class PlannerConfig:
             raise ValueError("n_starts must be >= 1 and n_iters >= 0.")
         if not isinstance(self.covariant, bool):
             raise ValueError(f"covariant must be True or False, got {self.covariant!r}.")
-        if self.stop_every < 0 or (self.stop_every and self.n_iters % self.stop_every):
+        if not isinstance(self.stop_every, int) or self.stop_every < 0:
             raise ValueError(
-                f"stop_every must be 0 (off) or a positive divisor of n_iters "
-                f"({self.n_iters}), got {self.stop_every}."
+                f"stop_every must be 0 (off) or a positive int, got {self.stop_every!r}."
             )
         if not self.stop_tol >= 0.0:
             raise ValueError(f"stop_tol must be >= 0, got {self.stop_tol}.")

@@ -117,7 +117,9 @@ class _Program:
             iteration=jnp.zeros((), jnp.int32),
         )  # fmt: skip
 
-    def run(self, state: PlannerState, n_iters: int) -> PlannerState:
+    def run(self, state: PlannerState, n_iters: int, limit: int | None = None) -> PlannerState:
+        """``n_iters`` more iterations (static); with ``limit``, those from iteration
+        ``limit`` on leave the state unchanged (the last, partial block of early stopping)."""
         cfg, x0 = self.config, state.anchor
 
         def one(carry, _):
@@ -127,11 +129,16 @@ class _Program:
                 lambda: active,
             )  # fmt: skip
             _, g = self.grad(z, x0, active)
-            upd, adam = self.opt.update(jnp.nan_to_num(g), adam, z)
-            z = z - self.rate(i) * upd
+            upd, new_adam = self.opt.update(jnp.nan_to_num(g), adam, z)
+            new_z = z - self.rate(i) * upd
             if not cfg.covariant:
-                z = jnp.clip(z, self.lo, self.hi)
-            return (z, adam, active, i + 1), None
+                new_z = jnp.clip(new_z, self.lo, self.hi)
+            if limit is None:
+                return (new_z, new_adam, active, i + 1), None
+            go = i < limit
+            keep = lambda new, old: jnp.where(go, new, old)  # noqa: E731
+            z, adam = keep(new_z, z), jax.tree_util.tree_map(keep, new_adam, adam)
+            return (z, adam, active, i + go.astype(i.dtype)), None
 
         carry = (state.z, state.adam, state.active, state.iteration)
         (z, adam, active, i), _ = jax.lax.scan(one, carry, None, length=n_iters)
@@ -150,7 +157,8 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,), the ``verify`` checks of each and the iterations run (1,).
 
-    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop``.
+    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop`` (a
+    last, partial block when ``n_iters`` is not a multiple).
     After each block the starts' costs (one evaluation each, at the pairs already
     selected) tell whether the cheapest has stopped falling; only then, or after the last
     block, are the starts verified (``lax.cond``), and the loop ends once one is
@@ -167,7 +175,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
 
     def body(carry):  # one block; the loop compiles each piece once
         state, out, prev, _ = carry
-        state = program.run(state, B)
+        state = program.run(state, B, limit=config.n_iters)
         costs = jax.vmap(program.cost)(program.xs(state.z, state.anchor), state.active)
         now = jnp.min(costs)
         settled = prev - now <= config.stop_tol * jnp.abs(now)
@@ -177,8 +185,11 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
         return state, out, now, done
 
     state = program.init(x0)
-    shapes = jax.eval_shape(program.finish, state)  # placeholders until the first check
-    out = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-    carry = (state, out, jnp.asarray(jnp.inf, x0.dtype), jnp.zeros((), bool))
+    # placeholders until the first check, derived from x0 so that under ``shard_map``
+    # they vary over the starts' axis as the loop's outputs do
+    zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
+    fill = lambda a, v=0: jnp.broadcast_to((zero + v).astype(a.dtype), a.shape)  # noqa: E731
+    out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state))
+    carry = (state, out, zero + jnp.inf, zero != 0)
     state, out, _, _ = jax.lax.while_loop(more, body, carry)
     return (*out, state.iteration[None])

@@ -232,10 +232,11 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     radius = S[:, :, None, 3] + cp.human_radii[:, None, :]  # (N, R, H)
     screen = _screen(cp.human_means, vol, S[..., :3], radius)  # (A, N, R, H)
     screen = screen.reshape(screen.shape[0], N, R * H)
-    logw = jnp.log(jnp.maximum(w, 1e-30))[:, None, None]
     k = min(config.verify_pairs, R * H)
-    mix_screen = jax.nn.logsumexp(screen + logw, axis=0)  # (N, R H) ranks the pairs
-    idx = jax.lax.top_k(mix_screen, k)[1]  # (N, k)
+    screened = jnp.exp(jnp.minimum(screen, 0.0))  # (A, N, R H) each hypothesis clipped at 1
+    # rank the pairs by their screened mixture (one exp per entry serves both the ranking
+    # and the sum of the unchosen pairs; pairs that tie at 0 contribute nothing either way)
+    idx = jax.lax.top_k(jnp.sum(w[:, None, None] * screened, axis=0), k)[1]  # (N, k)
     ri, hi = idx // H, idx % H
     gather = lambda tree: jax.tree_util.tree_map(lambda x: take_pairs(x, hi), tree)  # noqa: E731
     mu_k = gather(cp.human_means)  # (A, N, k, 3)
@@ -245,7 +246,7 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     lb = pair_log_bounds(mu_k, vol_k, box_k, o_k[..., :3], r_k, config, config.verify_iters)
     exact = jnp.exp(jnp.minimum(lb, 0.0))  # (A, N, k), each hypothesis clipped at 1
     chosen = jnp.zeros((N, R * H), bool).at[jnp.arange(N)[:, None], idx].set(True)
-    rest = jnp.where(chosen[None], 0.0, jnp.exp(jnp.minimum(screen, 0.0)))  # (A, N, R H)
+    rest = jnp.where(chosen[None], 0.0, screened)  # (A, N, R H)
     wa = w[:, None, None]
     if config.risk == "body":
         per_a = jnp.minimum(jnp.sum(exact, -1) + jnp.sum(rest, -1), 1.0)  # (A, N)

@@ -145,10 +145,12 @@ def sweep_bound(robot, centres, axes, points, dq, levers=None):
     """
     L = lever_arms(robot) if levers is None else levers
     adq = jnp.abs(dq)
-    rel = centres[:, None, :] - points[None]  # (S, dof, 3)
-    along = jnp.sum(rel * axes[None], -1, keepdims=True)
-    perp = rel - along * axes[None]
-    d = jnp.sqrt(jnp.sum(perp**2, -1) + 1e-12)  # (S, dof) exact distance to each axis
+    # coordinate by coordinate (S, dof) arrays: no minor axis of size 3 (kernels.sq_dist)
+    rel = [centres[:, None, i] - points[None, :, i] for i in range(3)]
+    ax = [axes[None, :, i] for i in range(3)]
+    along = rel[0] * ax[0] + rel[1] * ax[1] + rel[2] * ax[2]
+    perp2 = sum((r - along * a) ** 2 for r, a in zip(rel, ax))
+    d = jnp.sqrt(perp2 + 1e-12)  # (S, dof) exact distance to each axis
     after = jnp.asarray(after_matrix(robot), L.dtype)  # (dof, dof)
     drift = (L * adq[None]) @ after.T  # (S, dof): sum_k after[j, k] |dq_k| L_sk
     arm = jnp.minimum(L, d + drift)

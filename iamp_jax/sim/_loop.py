@@ -116,10 +116,12 @@ class LoopConfig:
             learning_rate=0.2,
             lr_decay=0.05,
             covariant=True,
+            stop_every=0,
         )
     )
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
-    (``_grid``). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
+    (``_grid``); every step runs all 40 iterations (no early stopping: the Table I/II
+    figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
     (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. With the
     covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
     21.5 to 7.4 and 13.2 with prediction (seeds 0 and 1), and over Table I without
