@@ -121,9 +121,10 @@ class PlannerConfig:
     which leaves zig-zags of order lr / dt^2 in the accelerations."""
     stop_every: int = 10
     """Early stopping (0: off, run all ``n_iters``). Otherwise the iterations run in
-    blocks of this many (the last one partial if ``n_iters`` is not a multiple). After a block in which the
-    cheapest start's cost fell by less than ``stop_tol`` (relative), every start is
-    verified, and the optimisation stops if one is feasible; otherwise it goes on.
+    blocks of this many (the last one partial if ``n_iters`` is not a multiple). After a
+    block in which the cheapest start's cost fell by less than ``stop_tol`` (relative),
+    every start is verified, and the optimisation stops if one is feasible; otherwise it
+    goes on.
     ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran."""
     stop_tol: float = 0.02
     """Relative decrease of the cheapest start's cost over a block that counts as
