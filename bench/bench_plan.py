@@ -1,17 +1,22 @@
 """One replanning step of the batched multi-start ITOMP on the iiwa14.
 
-Issue 3/5 targets: 32 starts, 24 waypoints, 100 iterations, the full cost, 4 action
-hypotheses and about 20 human spheres: at most 50 ms on 2 cores (the paper's step is
-500 ms), at least 8x the throughput of the same code looping over starts in Python, and a
-compile time of at most 15 s. Also: the Theorem 2 success rate against n_starts, plotted to
-bench/results/theorem2.png.
-The sharded row runs the same step in a subprocess with the 2 cores exposed as 2 host
-devices (``XLA_FLAGS=--xla_force_host_platform_device_count=2``).
+Issue 3/5 targets: 32 starts, 24 waypoints, 100 iterations of plain Adam (the quality
+reference, ``REFERENCE``), the full cost, 4 action hypotheses and about 20 human spheres:
+at most 50 ms on 2 cores (the paper's 0.5 s is its replanning period, not a measured
+planning time), at least 8x the throughput of the same code looping over the same starts
+in Python, and a compile time of at most 15 s. Beside it, the default configuration
+(covariant update, 8 starts, at most 40 iterations, early stopping) on the same problem.
+Also: the Theorem 2 success rate against n_starts, plotted to bench/results/theorem2.png.
+The Python loop optimises the batched run's own seeds, one start per call (the same
+program at n_starts = 1). The sharded row runs the reference step in a subprocess with
+the 2 cores exposed as 2 host devices
+(``XLA_FLAGS=--xla_force_host_platform_device_count=2``).
 Run: python bench/bench_plan.py [--starts 32] [--json FILE]
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -21,9 +26,11 @@ from _common import RESULTS, block, main, report, time_jax
 import iamp_jax as iamp
 from iamp_jax.planner import PlannerConfig, crossing_problem
 
+PLAIN = dict(covariant=False, learning_rate=0.05, lr_decay=1.0, stop_every=0)
+REFERENCE = PlannerConfig(n_waypoints=24, n_starts=32, n_iters=100, **PLAIN)
 
-def _step(starts: int, iters: int = 100, T: int = 24):
-    cfg = PlannerConfig(n_waypoints=T, n_starts=starts, n_iters=iters)
+
+def _step(cfg: PlannerConfig, T: int = 24):
     prob = crossing_problem(n_waypoints=T, n_actions=4, n_spheres=22)
     fn = jax.jit(iamp.planner.plan, static_argnames="config")
     t0 = time.perf_counter()
@@ -36,7 +43,8 @@ def _step(starts: int, iters: int = 100, T: int = 24):
 
 def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
     """Success rate of the first n random starts over seeds, and 1 - (1 - p)^n."""
-    cfg = PlannerConfig(n_waypoints=16, n_starts=max_starts, n_iters=iters)
+    # the default optimiser without early stopping: every start runs all iterations
+    cfg = PlannerConfig(n_waypoints=16, n_starts=max_starts, n_iters=iters, stop_every=0)
     F = np.array(
         [
             np.asarray(iamp.plan(crossing_problem(n_waypoints=16, seed=s), config=cfg).feasible)
@@ -72,7 +80,8 @@ def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
 _SHARDED = """
 import time, jax, numpy as np, iamp_jax as iamp
 from iamp_jax.planner import PlannerConfig, crossing_problem
-cfg = PlannerConfig(n_waypoints=24, n_starts={starts}, n_iters=100)
+cfg = PlannerConfig(n_waypoints=24, n_starts={starts}, n_iters=100, covariant=False,
+                    learning_rate=0.05, lr_decay=1.0, stop_every=0)
 p = crossing_problem(n_waypoints=24, n_actions=4, n_spheres=22)
 t = time.perf_counter(); jax.block_until_ready(iamp.plan(p, config=cfg))
 first = time.perf_counter() - t
@@ -108,11 +117,41 @@ def _sharded(starts: int, devices: int):
     )
 
 
+def _loop_same_starts(cfg: PlannerConfig, prob):
+    """The batched run's own seeds optimised one per call (the same program at
+    n_starts = 1), then the same verification and choice: (run s, status)."""
+    from iamp_jax.planner._costs import human_factors
+    from iamp_jax.planner._plan import _choose, _sanitise
+    from iamp_jax.planner._problem import PlannerTuning
+    from iamp_jax.planner._program import _optimise
+
+    one = dataclasses.replace(cfg, n_starts=1)
+
+    @jax.jit
+    def single(p, x):  # x (1, T-2, dof): one seed's interior waypoints
+        q, _ = _sanitise(p, one)
+        return _optimise(q, human_factors(q, one), x, PlannerTuning.create(one), config=one)
+
+    @jax.jit
+    def seeds(p):
+        q, valid = _sanitise(p, cfg)
+        return iamp.planner.initial_trajectories(q, cfg)[:, 1:-1], valid, q
+
+    x0, valid, q = seeds(prob)
+    block(single(prob, x0[:1]))
+    t0 = time.perf_counter()
+    outs = [block(single(prob, x0[s : s + 1])) for s in range(cfg.n_starts)]
+    cat = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[o[:3] for o in outs])
+    res = _choose(prob, q, valid, *cat, cfg.n_iters)
+    return time.perf_counter() - t0, res.status_name
+
+
 def run(starts: int = 32, out: str | None = None):
-    cfg, prob, fn, compile_s, run_s, res = _step(starts)
+    ref = dataclasses.replace(REFERENCE, n_starts=starts)
+    cfg, prob, fn, compile_s, run_s, res = _step(ref)
     rows = [
         dict(
-            impl=f"plan: {starts} starts vmapped, lax.scan x100",
+            impl=f"reference: {starts} starts x 100 plain Adam, vmapped",
             compile_s=compile_s,
             run_ms=run_s * 1e3,
             status=res.status_name,
@@ -120,23 +159,18 @@ def run(starts: int = 32, out: str | None = None):
             n_feasible=int(res.feasible.sum()),
         )
     ]
-    # the same program, one start at a time, looped in Python
-    cfg1 = PlannerConfig(n_waypoints=24, n_starts=1, n_iters=100)
-    block(fn(prob, config=cfg1))
-    keys = [jax.random.PRNGKey(s) for s in range(starts)]
-    t0 = time.perf_counter()
-    for k in keys:
-        block(fn(prob.replace(key=k), config=cfg1))
-    loop = time.perf_counter() - t0
-    rows.append(dict(impl=f"Python loop over {starts} single-start plans", run_ms=loop * 1e3))
-    # the authors' released setting: 8 parallel trajectories
-    _, _, _, c8, r8, res8 = _step(8, iters=50)
+    loop, status = _loop_same_starts(ref, prob)
+    rows.append(
+        dict(impl=f"Python loop over the same {starts} starts", run_ms=loop * 1e3, status=status)
+    )
+    _, _, _, cd, rd, resd = _step(PlannerConfig(n_waypoints=24))
     rows.append(
         dict(
-            impl="plan: 8 starts, 50 iterations",
-            compile_s=c8,
-            run_ms=r8 * 1e3,
-            status=res8.status_name,
+            impl="default: covariant 8 starts, <= 40 iterations, early stop",
+            compile_s=cd,
+            run_ms=rd * 1e3,
+            status=resd.status_name,
+            iterations=int(resd.iterations),
         )
     )
     rows.append(_sharded(starts, 2))

@@ -1,16 +1,11 @@
-"""Run every benchmark: python bench/run_all.py"""
+"""Run every benchmark in bench/ (the same list as ``iamp bench``):
+python bench/run_all.py [NAMES...]"""
 
 from __future__ import annotations
 
-import bench_collision
-import bench_dtw
-import bench_fk
-import bench_gak
-import bench_plan
+import sys
+
+from iamp_jax.cli import main
 
 if __name__ == "__main__":
-    bench_dtw.run()
-    bench_gak.run()
-    bench_collision.run()
-    bench_fk.run()
-    bench_plan.run()
+    raise SystemExit(main(["bench", *sys.argv[1:]]))

@@ -17,7 +17,9 @@ from pathlib import Path
 
 from ._version import __version__
 
-_BENCHES = ("dtw", "gak", "collision", "bound", "fk", "plan", "predict", "safety")
+_BENCHES = (
+    "dtw", "gak", "collision", "bound", "fk", "plan", "plan_suite", "predict", "safety",
+)  # fmt: skip
 
 
 def _parser() -> argparse.ArgumentParser:
