@@ -82,3 +82,7 @@ def main(run, size_flag: str, default: int, help_text: str):
     ap.add_argument("--json", help="where to write the JSON (default bench/results/)")
     a = ap.parse_args()
     run(getattr(a, size_flag), out=a.json)
+
+
+# plain Adam on joint angles, every iteration: the planner's quality reference (issue 7/8)
+PLAIN = dict(covariant=False, learning_rate=0.05, lr_decay=1.0, stop_every=0)

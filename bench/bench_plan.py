@@ -21,12 +21,11 @@ import time
 
 import jax
 import numpy as np
-from _common import RESULTS, block, main, report, time_jax
+from _common import PLAIN, RESULTS, block, main, report, time_jax
 
 import iamp_jax as iamp
 from iamp_jax.planner import PlannerConfig, crossing_problem
 
-PLAIN = dict(covariant=False, learning_rate=0.05, lr_decay=1.0, stop_every=0)
 REFERENCE = PlannerConfig(n_waypoints=24, n_starts=32, n_iters=100, **PLAIN)
 
 
@@ -80,8 +79,7 @@ def theorem2(n_seeds: int = 20, max_starts: int = 16, iters: int = 30):
 _SHARDED = """
 import time, jax, numpy as np, iamp_jax as iamp
 from iamp_jax.planner import PlannerConfig, crossing_problem
-cfg = PlannerConfig(n_waypoints=24, n_starts={starts}, n_iters=100, covariant=False,
-                    learning_rate=0.05, lr_decay=1.0, stop_every=0)
+cfg = PlannerConfig(n_waypoints=24, n_starts={starts}, n_iters=100, **{plain!r})
 p = crossing_problem(n_waypoints=24, n_actions=4, n_spheres=22)
 t = time.perf_counter(); jax.block_until_ready(iamp.plan(p, config=cfg))
 first = time.perf_counter() - t
@@ -102,7 +100,7 @@ def _sharded(starts: int, devices: int):
 
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     out = subprocess.run(
-        [sys.executable, "-c", _SHARDED.format(starts=starts)],
+        [sys.executable, "-c", _SHARDED.format(starts=starts, plain=PLAIN)],
         env=env, capture_output=True, text=True, timeout=900,
     )  # fmt: skip
     line = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT")]

@@ -26,7 +26,7 @@ import time
 
 import jax
 import numpy as np
-from _common import block, main, report
+from _common import PLAIN, block, main, report
 
 import iamp_jax as iamp
 from iamp_jax.metrics import smoothness
@@ -35,10 +35,7 @@ from iamp_jax.robot import fetch_arm, iiwa14
 
 T = 24
 # the quality reference of issue 7/8: 32 starts x 100 iterations of plain Adam
-REFERENCE = PlannerConfig(
-    n_waypoints=T, n_starts=32, n_iters=100, covariant=False, learning_rate=0.05,
-    lr_decay=1.0, stop_every=0,
-)  # fmt: skip
+REFERENCE = PlannerConfig(n_waypoints=T, n_starts=32, n_iters=100, **PLAIN)
 DEFAULT = PlannerConfig(n_waypoints=T)  # covariant, 8 starts, <= 40 iterations, early stop
 CONFIGS = {
     "reference: 32 starts x 100 plain Adam": REFERENCE,

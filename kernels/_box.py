@@ -58,6 +58,7 @@ from jax import lax
 from jax.scipy.special import log_ndtr, logsumexp
 
 from ._collision import (
+    _LOG_2PI,
     NEWTON_ITERS,
     _entries,
     _log_bound,
@@ -135,9 +136,6 @@ def _log1mexp(d):
     return jnp.where(near, a, b)
 
 
-_LOG_SQRT_2PI = 0.9189385332046727
-
-
 @jax.custom_jvp
 def _log_ndtr_diff(a, b):
     """``log(Phi(b) - Phi(a))`` for standardised ``a <= b``, computed in the shared tail.
@@ -158,8 +156,8 @@ def _log_ndtr_diff_jvp(primals, tangents):
     a, b = primals
     da, db = tangents
     f = _log_ndtr_diff(a, b)
-    ga = jnp.exp(-0.5 * a * a - _LOG_SQRT_2PI - f)
-    gb = jnp.exp(-0.5 * b * b - _LOG_SQRT_2PI - f)
+    ga = jnp.exp(-0.5 * (a * a + _LOG_2PI) - f)  # phi(a) / (Phi(b) - Phi(a))
+    gb = jnp.exp(-0.5 * (b * b + _LOG_2PI) - f)
     return f, gb * db - ga * da
 
 

@@ -188,7 +188,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     # placeholders until the first check, derived from x0 so that under ``shard_map``
     # they vary over the starts' axis as the loop's outputs do
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
-    fill = lambda a, v=0: jnp.broadcast_to((zero + v).astype(a.dtype), a.shape)  # noqa: E731
+    fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
     out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state))
     carry = (state, out, zero + jnp.inf, zero != 0)
     state, out, _, _ = jax.lax.while_loop(more, body, carry)
