@@ -5,7 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._alignment import align, band_mask, pair_costs
-from ._validate import check_series
+from ._rows import ROW_MAX, row_align
+from ._validate import check_lengths, check_series
 
 __all__ = ["dtw", "dtw_matrix"]
 
@@ -16,14 +17,17 @@ def _safe_sqrt(s):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, s, 1.0)), 0.0)
 
 
-def dtw_matrix(X, Y, *, sakoe_chiba_radius=None, x_lengths=None, y_lengths=None):
+def dtw_matrix(X, Y=None, *, sakoe_chiba_radius=None, x_lengths=None, y_lengths=None):
     """DTW distances between every series of ``X`` and every series of ``Y``.
 
     ``DTW(x, y) = sqrt(min over warping paths pi of sum_{(i,j) in pi} ||x_i - y_j||^2)``,
     the definition of ``tslearn.metrics.cdist_dtw`` and ``dtaidistance.dtw_ndim``.
 
-    The frame-cost tensor is one BLAS product; the dynamic programme runs over
-    anti-diagonals, vectorised across all ``A * B`` pairs (see ``_alignment``).
+    Series of up to ``ROW_MAX`` frames run on the tiled row engine (``_rows``): one BLAS
+    product per tile of up to 40 x 40 pairs, then the lattice row by row with the pairs
+    as the vector axis. Longer ones run over anti-diagonals (``_alignment``). With
+    ``Y=None`` (or ``Y is X``) the matrix is symmetric: only the tiles on and above the
+    diagonal are computed, and the diagonal is exactly 0.
 
     Differentiability: DTW is a minimum of smooth functions, so it is differentiable almost
     everywhere. The gradient returned is that of the cost of an optimal warping path (ties
@@ -32,7 +36,7 @@ def dtw_matrix(X, Y, *, sakoe_chiba_radius=None, x_lengths=None, y_lengths=None)
 
     Args:
       X: (A, n, d) series.
-      Y: (B, m, d) series.
+      Y: (B, m, d) series; None (or X itself) for the self matrix of X.
       sakoe_chiba_radius: optional int band radius (tslearn's ``sakoe_chiba`` constraint).
       x_lengths: optional (A,) int, true lengths of ragged series padded to ``n`` (the padding
         must be finite; it is ignored).
@@ -45,15 +49,36 @@ def dtw_matrix(X, Y, *, sakoe_chiba_radius=None, x_lengths=None, y_lengths=None)
       >>> import numpy as np
       >>> from iamp_jax import kernels
       >>> X = np.random.default_rng(0).normal(size=(3, 15, 30))
-      >>> kernels.dtw_matrix(X, X).shape
+      >>> kernels.dtw_matrix(X).shape
       (3, 3)
     """
     if sakoe_chiba_radius is not None and (x_lengths is not None or y_lengths is not None):
         raise ValueError("sakoe_chiba_radius cannot be combined with ragged lengths.")
-    costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths)
-    n, m, _ = costs.shape
-    total = align(costs, soft=False, mask=band_mask(n, m, sakoe_chiba_radius), x_len=xl, y_len=yl)
-    return _safe_sqrt(total).reshape(jnp.shape(X)[0], jnp.shape(Y)[0])
+    if Y is None and y_lengths is not None:
+        raise ValueError("y_lengths needs Y: with Y=None the self matrix of X uses x_lengths.")
+    symmetric = Y is None or (Y is X and y_lengths is x_lengths)
+    if symmetric:
+        Y, y_lengths = X, x_lengths
+    X = check_series(X, "X", batched=True)
+    Y = check_series(Y, "Y", batched=True)
+    (A, n, _), (B, m, _) = X.shape, Y.shape
+    if m > ROW_MAX or X.shape[-1] != Y.shape[-1]:  # the anti-diagonal engine (it validates)
+        costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths)
+        mask = band_mask(n, m, sakoe_chiba_radius)
+        total = align(costs, soft=False, mask=mask, x_len=xl, y_len=yl).reshape(A, B)
+    else:
+        dtype = jnp.result_type(X, Y)
+        total = row_align(
+            X.astype(dtype),
+            Y.astype(dtype),
+            soft=False,
+            mask=band_mask(n, m, sakoe_chiba_radius),
+            x_lengths=check_lengths(x_lengths, A, n, "x_lengths"),
+            y_lengths=check_lengths(y_lengths, B, m, "y_lengths"),
+            symmetric=symmetric,
+        )
+    D = _safe_sqrt(total)
+    return jnp.where(jnp.eye(A, dtype=bool), 0.0, D) if symmetric else D
 
 
 def dtw(x, y, *, sakoe_chiba_radius=None):

@@ -6,9 +6,12 @@ product of local kernels over every alignment path, and the normalised kernel is
 
     gak(x, y) = K(x, y) / sqrt(K(x, x) K(y, y)).
 
-Everything is computed in the log domain (``align(..., soft=True)``), so long windows never
-underflow or overflow. The kernel is positive definite for this local kernel (Cuturi,
-"Fast global alignment kernels", ICML 2011), which the IVM relies on (DESIGN.md 5.3).
+Series of up to ``_rows.GAK_ROW_MAX`` frames run on the tiled row engine in the linear
+domain, row-normalised, with an exact fallback to the log domain for any tile whose values
+would leave float32's normal range (``_rows``). Longer series run in the log domain over
+anti-diagonals (``align(..., soft=True)``). Neither underflows nor overflows. The kernel is
+positive definite for this local kernel (Cuturi, "Fast global alignment kernels", ICML
+2011), which the IVM relies on (DESIGN.md 5.3).
 """
 
 from __future__ import annotations
@@ -17,7 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._alignment import align, pair_costs
-from ._validate import check_series, is_concrete
+from ._rows import GAK_ROW_MAX, local_gak_cost, paired_align, row_align
+from ._validate import check_lengths, check_series, is_concrete
 
 __all__ = ["gak", "gak_matrix", "log_gak_matrix", "gak_sigma"]
 
@@ -50,12 +54,6 @@ def gak_sigma(X, n_samples: int = 100, seed: int = 0) -> float:
     return max(med, np.finfo(np.float32).tiny) * float(np.sqrt(X.shape[1]))
 
 
-def _local_cost(sqdist, sigma):
-    """``-log k`` of the local kernel for squared distances (stable for large distances)."""
-    a = sqdist / (2.0 * sigma * sigma)
-    return a + jnp.log1p(-0.5 * jnp.exp(-a)) + jnp.log(2.0)
-
-
 def _check_sigma(sigma):
     sigma = jnp.asarray(sigma)
     if sigma.ndim != 0:
@@ -65,18 +63,32 @@ def _check_sigma(sigma):
     return sigma
 
 
-def _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired):
-    costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths, paired=paired)
-    sigma = sigma.astype(costs.xx.dtype)
-    return -align(costs, local=lambda d2: _local_cost(d2, sigma), soft=True, x_len=xl, y_len=yl)
+def _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired, symmetric=False):
+    """(A, B) log K for all pairs, or (A,) for the pairs (X[a], Y[a]) when ``paired``."""
+    (A, n, d), (B, m, e) = X.shape, Y.shape
+    if max(n, m) > GAK_ROW_MAX or d != e or (paired and A != B):  # anti-diagonal engine
+        costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths, paired=paired)
+        sigma = sigma.astype(costs.xx.dtype)
+        local = lambda d2: local_gak_cost(d2, sigma)  # noqa: E731
+        out = -align(costs, local=local, soft=True, x_len=xl, y_len=yl)
+        return out if paired else out.reshape(A, B)
+    dtype = jnp.result_type(X, Y)
+    X, Y, sigma = X.astype(dtype), Y.astype(dtype), sigma.astype(dtype)
+    xl = check_lengths(x_lengths, A, n, "x_lengths")
+    yl = check_lengths(y_lengths, B, m, "y_lengths")
+    if paired:
+        return paired_align(X, Y, soft=True, sigma=sigma, x_lengths=xl, y_lengths=yl)
+    return row_align(X, Y, soft=True, sigma=sigma, x_lengths=xl, y_lengths=yl, symmetric=symmetric)
 
 
-def log_gak_matrix(X, Y, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths=None):
+def log_gak_matrix(X, Y=None, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths=None):
     """Log of the (normalised) global alignment kernel for all pairs.
 
     Args:
       X: (A, n, d) series.
-      Y: (B, m, d) series.
+      Y: (B, m, d) series; None (or X itself) for the symmetric self Gram of X, which
+        computes only the pairs on and above the diagonal and normalises by its own
+        diagonal.
       sigma: () bandwidth of the Gaussian local kernel (same units as the series).
       normalize: divide by ``sqrt(K(x, x) K(y, y))`` (the default, as tslearn).
       x_lengths: optional (A,) int true lengths of ragged series padded to n.
@@ -85,24 +97,34 @@ def log_gak_matrix(X, Y, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths
     Returns:
       (A, B) log kernel values (<= 0 when normalised).
     """
+    if Y is None and y_lengths is not None:
+        raise ValueError("y_lengths needs Y: with Y=None the self Gram of X uses x_lengths.")
+    symmetric = Y is None or (Y is X and y_lengths is x_lengths)
+    if symmetric:
+        Y, y_lengths = X, x_lengths
     X = check_series(X, "X", batched=True)
     Y = check_series(Y, "Y", batched=True)
     sigma = _check_sigma(sigma)
-    A, B = X.shape[0], Y.shape[0]
-    cross = _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired=False).reshape(A, B)
+    cross = _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, False, symmetric)
     if not normalize:
         return cross
+    if symmetric:
+        diag = jnp.diagonal(cross)
+        norm = cross - 0.5 * (diag[:, None] + diag[None, :])
+        upper = np.triu(np.ones(norm.shape, bool), 1)
+        return jnp.where(upper, norm, norm.T).at[np.diag_indices(len(diag))].set(0.0)
     kxx = _log_unnormalised(X, X, sigma, x_lengths, x_lengths, paired=True)
     kyy = _log_unnormalised(Y, Y, sigma, y_lengths, y_lengths, paired=True)
     return cross - 0.5 * (kxx[:, None] + kyy[None, :])
 
 
-def gak_matrix(X, Y, sigma=1.0, *, x_lengths=None, y_lengths=None):
+def gak_matrix(X, Y=None, sigma=1.0, *, x_lengths=None, y_lengths=None):
     """Normalised GAK Gram matrix, equal to ``tslearn.metrics.cdist_gak(X, Y, sigma=sigma)``.
 
     Args:
       X: (A, n, d) series.
-      Y: (B, m, d) series.
+      Y: (B, m, d) series; None (or X itself) for the self Gram of X (upper triangle only,
+        unit diagonal).
       sigma: () bandwidth.
       x_lengths: optional (A,) int true lengths of ragged series padded to n.
       y_lengths: optional (B,) int.
@@ -114,7 +136,7 @@ def gak_matrix(X, Y, sigma=1.0, *, x_lengths=None, y_lengths=None):
       >>> import numpy as np
       >>> from iamp_jax import kernels
       >>> X = np.random.default_rng(0).normal(size=(4, 15, 30))
-      >>> G = kernels.gak_matrix(X, X, sigma=8.0)
+      >>> G = kernels.gak_matrix(X, sigma=8.0)
       >>> bool(np.allclose(np.diag(G), 1.0, atol=1e-5))
       True
     """

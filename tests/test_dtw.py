@@ -10,6 +10,17 @@ import tslearn.metrics as tm
 from dtaidistance import dtw_ndim
 
 from iamp_jax import kernels
+from iamp_jax.kernels._rows import ROW_MAX, TILE
+
+
+def count_eqns(jaxpr) -> int:
+    """Equations of a jaxpr, those of its sub-jaxprs (scan and cond bodies) included."""
+    total = 0
+    for eqn in jaxpr.eqns:
+        total += 1
+        for sub in jax.core.jaxprs_in_params(eqn.params):
+            total += count_eqns(sub)
+    return total
 
 
 def test_published_vectors():
@@ -71,11 +82,14 @@ def test_long_series_and_fixed_compile_size(x64, rng):
     x, y = rng.normal(size=(300, 2)), rng.normal(size=(280, 2))
     np.testing.assert_allclose(float(kernels.dtw(x, y)), tm.dtw(x, y), rtol=1e-10)
 
-    def n_eqns(T):
+    def n_eqns(T):  # equations of the traced programme, sub-programmes included
         X = jnp.zeros((2, T, 3))
-        return len(jax.make_jaxpr(kernels.dtw_matrix)(X, X).jaxpr.eqns)
+        return count_eqns(jax.make_jaxpr(kernels.dtw_matrix)(X, X).jaxpr)
 
-    assert n_eqns(20) == n_eqns(200)
+    # Short series run row by row (one operation per column, up to ROW_MAX frames);
+    # longer ones over anti-diagonals, whose programme does not grow with T.
+    assert n_eqns(ROW_MAX + 1) == n_eqns(200)
+    assert n_eqns(20) < n_eqns(ROW_MAX)
 
 
 def test_jit_equals_eager_and_vmap_equals_loop(rng):
@@ -124,3 +138,30 @@ def test_bad_input_errors(rng):
         kernels.dtw_matrix(np.zeros((2, 5, 1)), np.zeros((1, 5, 1)), x_lengths=[0, 6])
     with pytest.raises(ValueError, match="sakoe_chiba_radius must be >= 0"):
         kernels.dtw(np.zeros((3, 1)), np.zeros((3, 1)), sakoe_chiba_radius=-1)
+
+
+@pytest.mark.parametrize("A,B", [(TILE + 13, TILE - 1), (2 * TILE + 1, 3)])
+def test_tiles_and_self_matrix_match_dtaidistance(rng, A, B):
+    # Several tiles with ragged edges; the self matrix computes only the upper tiles.
+    X = rng.normal(size=(A, 15, 6))
+    Y = rng.normal(size=(B, 11, 6))
+    cross = np.asarray(kernels.dtw_matrix(X.astype(np.float32), Y.astype(np.float32)))
+    np.testing.assert_allclose(cross, tm.cdist_dtw(X, Y), rtol=1e-5)
+    self_ = np.asarray(kernels.dtw_matrix(X.astype(np.float32)))
+    np.testing.assert_allclose(self_, dtw_ndim.distance_matrix(X, compact=False), rtol=1e-5,
+                               atol=1e-6)  # fmt: skip
+    assert np.all(np.diag(self_) == 0.0)
+    np.testing.assert_array_equal(self_, self_.T)
+
+
+def test_self_matrix_with_lengths_and_band(x64, rng):
+    X = rng.normal(size=(7, 10, 2))
+    lx = np.array([10, 4, 7, 1, 9, 10, 6])
+    ours = np.asarray(kernels.dtw_matrix(X, x_lengths=lx))
+    want = [[tm.dtw(X[a, : lx[a]], X[b, : lx[b]]) for b in range(7)] for a in range(7)]
+    np.testing.assert_allclose(ours, want, rtol=1e-10, atol=1e-12)
+    band = np.asarray(kernels.dtw_matrix(X, sakoe_chiba_radius=1))
+    want = tm.cdist_dtw(X, global_constraint="sakoe_chiba", sakoe_chiba_radius=1)
+    np.testing.assert_allclose(band, want, rtol=1e-10)
+    with pytest.raises(ValueError, match="y_lengths needs Y"):
+        kernels.dtw_matrix(X, y_lengths=lx)

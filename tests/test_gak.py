@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from iamp_jax import kernels
+from iamp_jax.kernels import _rows
+from iamp_jax.kernels._rows import TILE
 
 
 def test_published_vectors():
@@ -115,3 +117,75 @@ def test_sigma_heuristic_matches_tslearn_definition(rng):
     np.testing.assert_allclose(ours, ref, rtol=0.05)
     with pytest.raises(ValueError, match=r"shape \(A, n, d\)"):
         kernels.gak_sigma(np.zeros((3, 4)))
+
+
+def _log_gak_reference(x, y, sigma):
+    """float64 log-domain GAK recursion (Cuturi), independent of the library's engines."""
+    d2 = ((x[:, None, :] - y[None, :, :]) ** 2).sum(-1)
+    a = d2 / (2 * sigma**2)
+    c = a + np.log(2.0 - np.exp(-a))  # -log of the local kernel
+    n, m = c.shape
+    V = np.full((n + 1, m + 1), np.inf)
+    V[0, 0] = 0.0
+    for i in range(1, n + 1):
+        for j in range(1, m + 1):
+            prev = np.array([V[i - 1, j], V[i, j - 1], V[i - 1, j - 1]])
+            lo = prev.min()
+            V[i, j] = c[i - 1, j - 1] + lo - np.log(np.exp(lo - prev).sum())
+    return -V[n, m]
+
+
+@pytest.mark.parametrize("A,B", [(TILE + 13, TILE - 1), (2 * TILE + 1, 3)])
+def test_tiles_and_self_gram_match_tslearn(rng, A, B):
+    X = rng.normal(size=(A, 15, 6))
+    Y = rng.normal(size=(B, 11, 6))
+    f32 = lambda Z: Z.astype(np.float32)  # noqa: E731
+    cross = np.asarray(kernels.gak_matrix(f32(X), f32(Y), 3.0))
+    np.testing.assert_allclose(cross, tm.cdist_gak(X, Y, sigma=3.0), rtol=2e-4, atol=1e-7)
+    self_ = np.asarray(kernels.gak_matrix(f32(X), sigma=3.0))
+    np.testing.assert_allclose(self_, tm.cdist_gak(X, sigma=3.0), rtol=2e-4, atol=1e-7)
+    np.testing.assert_array_equal(np.diag(self_), 1.0)
+    np.testing.assert_array_equal(self_, self_.T)
+
+
+def test_small_bandwidth_takes_the_exact_log_domain_fallback(rng):
+    # At sigma = 0.3 the linear-domain values of far pairs fall far below float32's range;
+    # those tiles are recomputed in the log domain, so the log kernel stays exact.
+    X = rng.normal(size=(5, 12, 3))
+    Y = rng.normal(size=(4, 10, 3))
+    sigma = 0.3
+    want = np.array([[_log_gak_reference(x, y, sigma) for y in Y] for x in X])
+    assert want.min() < np.log(1e-38) - 50  # far outside float32 in the linear domain
+    Xf, Yf = X.astype(np.float32), Y.astype(np.float32)
+    got = np.asarray(kernels.log_gak_matrix(Xf, Yf, sigma, normalize=False))
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    # The linear sweep itself reports that it left the trusted range.
+    g = np.einsum("nd,md->nm", Xf[0], Yf[0])[:, None, :, None]
+    xx = (Xf[0] ** 2).sum(-1)[:, None, None, None]
+    yy = (Yf[0] ** 2).sum(-1)[None, :, None]
+    _, ok = _rows._sweep(g, xx, yy, soft=True, sigma=sigma, mask=None, x_valid=None, y_valid=None)
+    assert not bool(ok)
+    # And at a usual bandwidth it does not.
+    _, ok = _rows._sweep(g, xx, yy, soft=True, sigma=8.0, mask=None, x_valid=None, y_valid=None)
+    assert bool(ok)
+
+
+def test_row_engine_matches_the_reference_in_float32(rng):
+    X = rng.normal(size=(6, 15, 4))
+    Y = rng.normal(size=(3, 9, 4))
+    want = np.array([[_log_gak_reference(x, y, 2.0) for y in Y] for x in X])
+    got = kernels.log_gak_matrix(X.astype(np.float32), Y.astype(np.float32), 2.0, normalize=False)
+    np.testing.assert_allclose(np.asarray(got), want, rtol=2e-6)
+
+
+def test_gradient_through_the_self_gram(x64, rng):
+    X = rng.normal(size=(3, 7, 2))
+
+    def f(X):
+        return kernels.gak_matrix(X, sigma=1.7).sum()
+
+    g = np.asarray(jax.grad(f)(X))
+    e = np.zeros_like(X)
+    e[1, 3, 0] = 1e-6
+    fd = (float(f(X + e)) - float(f(X - e))) / 2e-6
+    np.testing.assert_allclose(g[1, 3, 0], fd, rtol=1e-5)

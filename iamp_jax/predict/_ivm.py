@@ -96,6 +96,7 @@ class IVMParams:
 
 @partial(jax.jit, static_argnames="kernel")
 def _gram(X, Y, sigma, kernel: str, x_lengths=None, y_lengths=None):
+    """(A, B) Gram of the series kernel; Y=None: the symmetric self Gram of X."""
     if kernel == "gak":
         return kernels.gak_matrix(X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths)
     D = kernels.dtw_matrix(X, Y, x_lengths=x_lengths, y_lengths=y_lengths)
@@ -443,10 +444,12 @@ class IVM:
         both = (lz is not None) or (ly is not None)
         lz = np.full(len(Z), Z.shape[1]) if both and lz is None else lz
         ly = np.full(len(Y), Y.shape[1]) if both and ly is None else ly
-        Zf, Yf = jnp.asarray(Z, jnp.float32), jnp.asarray(Y, jnp.float32)  # f32 Gram: 2x faster
-        K = np.asarray(_gram(Zf, Yf, jnp.float32(sigma), self.kernel, lz, ly), np.float64)
+        Zf = jnp.asarray(Z, jnp.float32)  # f32 Gram: 2x faster
         if Z is not Y:
-            return K
+            Yf = jnp.asarray(Y, jnp.float32)
+            return np.asarray(_gram(Zf, Yf, jnp.float32(sigma), self.kernel, lz, ly), np.float64)
+        # Self Gram: the kernels compute the pairs on and above the diagonal only.
+        K = np.asarray(_gram(Zf, None, jnp.float32(sigma), self.kernel, lz, None), np.float64)
         K = 0.5 * (K + K.T)
         if self.kernel == "dtw":
             w, V = np.linalg.eigh(K)
