@@ -30,6 +30,7 @@ from ._gak import gak as gak
 from ._gak import gak_matrix as gak_matrix
 from ._gak import gak_sigma as gak_sigma
 from ._gak import log_gak_matrix as log_gak_matrix
+from ._gak import log_gak_self as log_gak_self
 
 __all__ = [
     "dtw",
@@ -37,6 +38,7 @@ __all__ = [
     "gak",
     "gak_matrix",
     "log_gak_matrix",
+    "log_gak_self",
     "gak_sigma",
     "fitc_predict",
     "fitc_log_marginal_likelihood",

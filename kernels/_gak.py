@@ -23,7 +23,7 @@ from ._alignment import align, pair_costs
 from ._rows import GAK_ROW_MAX, local_gak_cost, paired_align, row_align
 from ._validate import check_lengths, check_series, is_concrete
 
-__all__ = ["gak", "gak_matrix", "log_gak_matrix", "gak_sigma"]
+__all__ = ["gak", "gak_matrix", "log_gak_matrix", "log_gak_self", "gak_sigma"]
 
 
 def gak_sigma(X, n_samples: int = 100, seed: int = 0) -> float:
@@ -81,7 +81,27 @@ def _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, paired, symmetric=False
     return row_align(X, Y, soft=True, sigma=sigma, x_lengths=xl, y_lengths=yl, symmetric=symmetric)
 
 
-def log_gak_matrix(X, Y=None, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths=None):
+def log_gak_self(X, sigma=1.0, *, lengths=None):
+    """Unnormalised ``log K(x, x)`` of every series: the normalisers of ``gak_matrix``.
+
+    A model that compares new series with a fixed set (an IVM's import windows) computes
+    these once and passes them as ``y_log_self``.
+
+    Args:
+      X: (A, n, d) series.
+      sigma: () bandwidth.
+      lengths: optional (A,) int true lengths of ragged series padded to n.
+
+    Returns:
+      (A,) log kernel values.
+    """
+    X = check_series(X, "X", batched=True)
+    return _log_unnormalised(X, X, _check_sigma(sigma), lengths, lengths, paired=True)
+
+
+def log_gak_matrix(
+    X, Y=None, sigma=1.0, *, normalize=True, x_lengths=None, y_lengths=None, y_log_self=None
+):
     """Log of the (normalised) global alignment kernel for all pairs.
 
     Args:
@@ -93,6 +113,8 @@ def log_gak_matrix(X, Y=None, sigma=1.0, *, normalize=True, x_lengths=None, y_le
       normalize: divide by ``sqrt(K(x, x) K(y, y))`` (the default, as tslearn).
       x_lengths: optional (A,) int true lengths of ragged series padded to n.
       y_lengths: optional (B,) int.
+      y_log_self: optional (B,) ``log_gak_self(Y, sigma, lengths=y_lengths)``, computed
+        once for a fixed Y (same sigma and lengths; not checked).
 
     Returns:
       (A, B) log kernel values (<= 0 when normalised).
@@ -114,11 +136,16 @@ def log_gak_matrix(X, Y=None, sigma=1.0, *, normalize=True, x_lengths=None, y_le
         upper = np.triu(np.ones(norm.shape, bool), 1)
         return jnp.where(upper, norm, norm.T).at[np.diag_indices(len(diag))].set(0.0)
     kxx = _log_unnormalised(X, X, sigma, x_lengths, x_lengths, paired=True)
-    kyy = _log_unnormalised(Y, Y, sigma, y_lengths, y_lengths, paired=True)
+    if y_log_self is None:
+        kyy = _log_unnormalised(Y, Y, sigma, y_lengths, y_lengths, paired=True)
+    else:
+        kyy = jnp.asarray(y_log_self, cross.dtype)
+        if kyy.shape != (Y.shape[0],):
+            raise ValueError(f"y_log_self must have shape ({Y.shape[0]},), got {kyy.shape}.")
     return cross - 0.5 * (kxx[:, None] + kyy[None, :])
 
 
-def gak_matrix(X, Y=None, sigma=1.0, *, x_lengths=None, y_lengths=None):
+def gak_matrix(X, Y=None, sigma=1.0, *, x_lengths=None, y_lengths=None, y_log_self=None):
     """Normalised GAK Gram matrix, equal to ``tslearn.metrics.cdist_gak(X, Y, sigma=sigma)``.
 
     Args:
@@ -128,6 +155,7 @@ def gak_matrix(X, Y=None, sigma=1.0, *, x_lengths=None, y_lengths=None):
       sigma: () bandwidth.
       x_lengths: optional (A,) int true lengths of ragged series padded to n.
       y_lengths: optional (B,) int.
+      y_log_self: optional (B,) precomputed normalisers of Y (``log_gak_self``).
 
     Returns:
       (A, B) kernel values in [0, 1]; ``gak_matrix(X, X)`` is positive semi-definite.
@@ -141,7 +169,7 @@ def gak_matrix(X, Y=None, sigma=1.0, *, x_lengths=None, y_lengths=None):
       True
     """
     return jnp.exp(
-        log_gak_matrix(X, Y, sigma, normalize=True, x_lengths=x_lengths, y_lengths=y_lengths)
+        log_gak_matrix(X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths, y_log_self=y_log_self)
     )
 
 

@@ -12,9 +12,11 @@ same row, is a sequential chain of ``m`` elementwise operations that XLA fuses i
 over the tile's pairs, so every cell is a handful of register operations. The pairs of a
 tile are the minor, contiguous axis.
 
-Tiles. ``X`` and ``Y`` are cut into blocks of at most ``TILE`` series. A block pair is one
-BLAS product of its frames (``(n ta, d) x (d, m tb)``), laid out as ``(n, ta, m, tb)``, so
-row ``i`` of every pair is one contiguous slab and no transpose is needed. The product and
+Tiles. ``X`` and ``Y`` are cut into blocks of at most ``TILE`` series (``Y`` into wider
+blocks of up to ``TILE**2 / ta`` series when ``X``'s blocks hold only ``ta < TILE``). A
+block pair is one BLAS product of its frames (``(n ta, d) x (d, m tb)``), laid out as
+``(n, ta, m, tb)``, so row ``i`` of every pair is one contiguous slab and no transpose is
+needed. The product and
 the sweep of a tile stay in cache; tiles run one after another (``lax.map``). For a self
 matrix only the block pairs on and above the diagonal are computed.
 
@@ -160,9 +162,9 @@ def _sweep(g, xx, yy, *, soft, sigma, mask, x_valid, y_valid, x_end=None, y_end=
     return out, low >= _GAK_FLOOR
 
 
-def _split(count: int) -> tuple[int, int]:
-    """(number of tiles, tile size) covering ``count`` series with as little padding as can."""
-    tiles = -(-count // TILE)
+def _split(count: int, most: int = TILE) -> tuple[int, int]:
+    """(number of tiles, tile size <= most) covering ``count`` series, least padding."""
+    tiles = -(-count // most)
     return tiles, -(-count // tiles)
 
 
@@ -214,7 +216,9 @@ def row_align(X, Y, *, soft, sigma=None, mask=None, x_lengths=None, y_lengths=No
         return None if lengths is None else jnp.arange(size)[None, :] < lengths[:, None]
 
     na, ta = _split(A)
-    nb, tb = (na, ta) if symmetric else _split(B)
+    # A thin tile (few rows, as one window against a model's import set) is widened to
+    # the same number of pairs, so that a small query runs as one tile, one loop.
+    nb, tb = (na, ta) if symmetric else _split(B, max(TILE, TILE * TILE // ta))
     Xt, xn = _blocks(X - centre, valid(x_lengths, n), na, ta)
     Yt, yn = (Xt, xn) if symmetric else _blocks(Y - centre, valid(y_lengths, m), nb, tb)
     xl = _pad_lengths(x_lengths, A, n, na, ta)

@@ -14,6 +14,7 @@ from ._coherence import TemporalCoherence as TemporalCoherence
 from ._evaluate import evaluate as evaluate
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
+from ._ivm import ivm_import_norms as ivm_import_norms
 from ._ivm import ivm_predict_proba as ivm_predict_proba
 from ._ivm import now_vectors as now_vectors
 from ._prediction import HumanPrediction as HumanPrediction
@@ -22,6 +23,7 @@ from ._predictor import PredictorConfig as PredictorConfig
 from ._spgp import SPGP as SPGP
 from ._spgp import SPGPParams as SPGPParams
 from ._spgp import spgp_predict as spgp_predict
+from ._spgp import spgp_pseudo_sq as spgp_pseudo_sq
 
 __all__ = [
     "TemporalCoherence",
@@ -29,10 +31,12 @@ __all__ = [
     "IVM",
     "IVMParams",
     "ivm_predict_proba",
+    "ivm_import_norms",
     "now_vectors",
     "SPGP",
     "SPGPParams",
     "spgp_predict",
+    "spgp_pseudo_sq",
     "IntentionPredictor",
     "PredictorConfig",
     "HumanPrediction",

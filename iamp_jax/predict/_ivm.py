@@ -58,7 +58,7 @@ from tqdm.auto import tqdm
 from .. import kernels
 from ._series import as_padded, scaling
 
-__all__ = ["IVM", "IVMParams", "ivm_predict_proba", "now_vectors"]
+__all__ = ["IVM", "IVMParams", "ivm_predict_proba", "ivm_import_norms", "now_vectors"]
 
 
 @jax.tree_util.register_dataclass
@@ -95,10 +95,12 @@ class IVMParams:
 
 
 @partial(jax.jit, static_argnames="kernel")
-def _gram(X, Y, sigma, kernel: str, x_lengths=None, y_lengths=None):
+def _gram(X, Y, sigma, kernel: str, x_lengths=None, y_lengths=None, y_log_self=None):
     """(A, B) Gram of the series kernel; Y=None: the symmetric self Gram of X."""
     if kernel == "gak":
-        return kernels.gak_matrix(X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths)
+        return kernels.gak_matrix(
+            X, Y, sigma, x_lengths=x_lengths, y_lengths=y_lengths, y_log_self=y_log_self
+        )
     D = kernels.dtw_matrix(X, Y, x_lengths=x_lengths, y_lengths=y_lengths)
     return jnp.exp(-((D / sigma) ** 2))
 
@@ -126,13 +128,26 @@ def _now_gram(A, B, sigma):
     return jnp.exp(-jnp.maximum(d2, 0.0) / (2.0 * sigma**2))
 
 
-def ivm_predict_proba(params: IVMParams, X, lengths=None):
+def ivm_import_norms(params: IVMParams):
+    """(M,) GAK normalisers ``log K(z, z)`` of the import windows (None for DTW).
+
+    They depend on the model only: an online caller computes them once and passes them
+    to every ``ivm_predict_proba`` call, which then aligns each window with the imports
+    only (about half the alignment work of a call).
+    """
+    if params.kernel != "gak":
+        return None
+    return kernels.log_gak_self(params.import_X, params.sigma, lengths=params.import_lengths)
+
+
+def ivm_predict_proba(params: IVMParams, X, lengths=None, import_norms=None):
     """p(c | x) for windows X (n, T, d) -> (n, C). Pure and jittable (eq. 3).
 
     Args:
       params: a fitted IVMParams.
       X: (n, T, d) windows (raw, unscaled).
       lengths: optional (n,) int lengths of ragged windows padded to T.
+      import_norms: optional (M,) ``ivm_import_norms(params)``, precomputed (GAK).
     """
     Z = (jnp.asarray(X) - params.mean) / params.scale
     lx, li = lengths, params.import_lengths
@@ -145,7 +160,7 @@ def ivm_predict_proba(params: IVMParams, X, lengths=None):
         )
 
     def series():
-        return _gram(Z, params.import_X, params.sigma, params.kernel, lx, li)  # (n, M)
+        return _gram(Z, params.import_X, params.sigma, params.kernel, lx, li, import_norms)
 
     if params.now_weight is None:
         K = series()

@@ -84,9 +84,9 @@ from ..human import FeatureConfig, MotionDatabase, feature_groups, window_featur
 from ..task import progress_key, progress_states
 from ._baselines import damped_velocity, fit_gains
 from ._coherence import TemporalCoherence
-from ._ivm import IVM, IVMParams, ivm_predict_proba
+from ._ivm import IVM, IVMParams, ivm_import_norms, ivm_predict_proba
 from ._prediction import SOURCES, HumanPrediction, _growth
-from ._spgp import SPGP, SPGPParams, spgp_predict
+from ._spgp import SPGP, SPGPParams, spgp_predict, spgp_pseudo_sq
 from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
@@ -193,11 +193,22 @@ class _StateModel:
     """(P,) fallback displacement variance."""
 
 
+def _constants(model: _StateModel):
+    """Per-state constants of the online path, computed once: the IVM imports' GAK
+    normalisers and the SPGPs' pseudo-input norms (``ivm_import_norms``,
+    ``spgp_pseudo_sq``); each is None where it does not apply."""
+    norms = None if model.ivm is None else ivm_import_norms(model.ivm)
+    sq = None if model.spgp.kernel != "se" else jax.vmap(spgp_pseudo_sq)(model.spgp)
+    return norms, sq
+
+
 def _online(
-    model: _StateModel, cal: _Calibration, positions, valid, objects, next_table, *, fps, hands,
-    cfg, A, vel_frames,
+    model: _StateModel, consts, cal: _Calibration, positions, valid, objects, next_table, *,
+    fps, hands, cfg, A, vel_frames,
 ):  # fmt: skip
-    """The jitted online path for one progress state (eqs. 1-4 and the variance model)."""
+    """The jitted online path for one progress state (eqs. 1-4 and the variance model);
+    ``consts`` is ``_constants(model)``."""
+    norms, pseudo_sq = consts
     F, pos = window_features(positions, valid, fps, objects, hands, cfg)  # (n_p, D)
     n_p, J = pos.shape[:2]
     last = jnp.max(jnp.where(valid, jnp.arange(n_p)[:, None], -1), axis=0)  # (J,)
@@ -205,14 +216,16 @@ def _online(
     if model.ivm is None:
         proba = jnp.zeros(A).at[model.class_index[0]].set(1.0)
     else:
-        pc = ivm_predict_proba(model.ivm, F[None])[0]
+        pc = ivm_predict_proba(model.ivm, F[None], import_norms=norms)[0]
         proba = jnp.zeros(A).at[model.class_index].set(pc)
     seen = jnp.zeros(A, bool).at[model.class_index].set(True)
     n_unseen = A - jnp.sum(seen)
     w_unseen = jnp.where(n_unseen > 0, cal.unseen_weight, 0.0)
     proba = jnp.where(seen, proba * (1 - w_unseen), w_unseen / jnp.maximum(n_unseen, 1))
     x = F.reshape(1, -1) if model.spgp.kernel == "se" else F[None]
-    mean_d, var_d = jax.vmap(lambda p: spgp_predict(p, x, noise=True))(model.spgp)  # (A, 1, P)
+    mean_d, var_d = jax.vmap(lambda p, q: spgp_predict(p, x, noise=True, pseudo_sq=q))(
+        model.spgp, pseudo_sq
+    )  # (A, 1, P)
     mean_d, var_d = mean_d[:, 0], var_d[:, 0]
     var_d = jnp.where(model.has_spgp[:, None], var_d, model.pooled_var[None])
     mean_d = jnp.where(model.has_spgp[:, None], mean_d, 0.0)
@@ -490,15 +503,16 @@ class IntentionPredictor:
         if progress.shape != (A,):
             raise ValueError(f"progress must have shape ({A},), got {progress.shape}.")
         key, source = self._serve(progress)
-        fn = self._compiled.get(key)
-        if fn is None:
+        compiled = self._compiled.get(key)
+        if compiled is None:
             fn = jax.jit(
-                lambda m, c, x, v, o, t: _online(
-                    m, c, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands,
+                lambda m, k, c, x, v, o, t: _online(
+                    m, k, c, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands,
                     cfg=cfg.features, A=A, vel_frames=self.velocity_frames_,
                 )
             )  # fmt: skip
-            self._compiled[key] = fn
+            compiled = self._compiled[key] = (fn, jax.jit(_constants)(self.models_[key]))
+        fn, consts = compiled
         pos = np.where(valid[..., None], positions, 0.0)
         cal = self.calibration_
         obj = self.objects_
@@ -512,7 +526,7 @@ class IntentionPredictor:
                     f"training layout), got {obj.shape}."
                 )
         proba, nxt, mean, var, anchor, age = fn(
-            self.models_[key], cal, pos, valid, obj, self.next_tables_[key]
+            self.models_[key], consts, cal, pos, valid, obj, self.next_tables_[key]
         )
         return HumanPrediction(
             proba,

@@ -42,7 +42,7 @@ from jax.scipy.linalg import cho_solve, solve_triangular
 from .. import kernels
 from ._series import as_padded, resample, scaling
 
-__all__ = ["SPGP", "SPGPParams", "spgp_predict"]
+__all__ = ["SPGP", "SPGPParams", "spgp_predict", "spgp_pseudo_sq"]
 
 
 @jax.tree_util.register_dataclass
@@ -76,18 +76,31 @@ class SPGPParams:
 
 
 @partial(jax.jit, static_argnames="kernel")
-def _cov(X, Y, log_amp, log_width, kernel: str, x_lengths=None, y_lengths=None):
+def _cov(X, Y, log_amp, log_width, kernel: str, x_lengths=None, y_lengths=None, y_sq=None):
     amp = jnp.exp(log_amp)
     width = jnp.exp(log_width)
     if kernel == "gak":
         return amp * kernels.gak_matrix(X, Y, width, x_lengths=x_lengths, y_lengths=y_lengths)
     x = X.reshape(X.shape[0], -1)
     y = Y.reshape(Y.shape[0], -1)
-    d2 = jnp.sum(x * x, 1)[:, None] + jnp.sum(y * y, 1)[None, :] - 2 * x @ y.T
+    yy = jnp.sum(y * y, 1) if y_sq is None else y_sq
+    d2 = jnp.sum(x * x, 1)[:, None] + yy[None, :] - 2 * x @ y.T
     return amp * jnp.exp(-0.5 * jnp.maximum(d2, 0.0) / (width * width))
 
 
-def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None):
+def spgp_pseudo_sq(params: SPGPParams):
+    """(M,) squared norms of the flattened pseudo-inputs ("se" kernel; None for "gak").
+
+    A constant of the model: an online caller computes it once and passes it to every
+    ``spgp_predict`` call, which then reads the pseudo-inputs once instead of twice.
+    """
+    if params.kernel != "se":
+        return None
+    Z = params.Z.reshape(params.Z.shape[0], -1)
+    return jnp.sum(Z * Z, axis=1)
+
+
+def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None, pseudo_sq=None):
     """Predictive mean and variance per channel (eq. 2).
 
     Args:
@@ -98,6 +111,7 @@ def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None):
         a new target.
       lengths: optional (S,) int lengths of ragged GAK inputs (the "se" kernel takes
         inputs already resampled; see ``SPGP.predict``).
+      pseudo_sq: optional (M,) ``spgp_pseudo_sq(params)``, precomputed ("se" kernel).
 
     Returns:
       ``(mean (S, P), var (S, P))`` in the units of the targets (and their squares).
@@ -107,7 +121,7 @@ def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None):
     if params.kernel == "gak" and (lx is None) != (lz is None):
         lx = jnp.full(Zx.shape[0], Zx.shape[1], jnp.int32) if lx is None else lx
         lz = jnp.full(params.Z.shape[0], params.Z.shape[1], jnp.int32) if lz is None else lz
-    Ksu = _cov(Zx, params.Z, params.log_amp, params.log_width, params.kernel, lx, lz)
+    Ksu = _cov(Zx, params.Z, params.log_amp, params.log_width, params.kernel, lx, lz, pseudo_sq)
     mean = Ksu @ params.W
     latent = jnp.exp(params.log_amp) - jnp.sum((Ksu @ params.Q) * Ksu, axis=1)
     latent = jnp.maximum(latent, 0.0)
