@@ -115,3 +115,30 @@ def test_bad_input(tmp_path):
         robot.Robot.from_mjcf(xml)
     with pytest.raises(ValueError, match=r"base must be a \(4, 4\) pose"):
         r.with_base(np.eye(3))
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_batched_fk_and_spheres_equal_vmap(name):
+    r = MODELS[name]()
+    Q = random_q(r, 12, seed=2)
+    for f in (r.fk, r.spheres):
+        ref = jax.vmap(f)(Q)
+        np.testing.assert_allclose(jax.jit(f)(Q), ref, atol=1e-6)  # batched path, jit
+        np.testing.assert_allclose(f(Q), ref, atol=1e-6)  # batched path, eager
+        np.testing.assert_allclose(
+            f(Q.reshape(3, 4, r.dof)), ref.reshape(3, 4, *ref.shape[1:]), atol=1e-6
+        )
+        np.testing.assert_allclose(jax.jit(f)(Q[0]), f(Q[0]), atol=1e-6)  # one config, jit == eager
+    with pytest.raises(ValueError, match=r"q must have shape \(7,\) or \(\.\.\., 7\)"):
+        r.spheres(np.zeros((4, 6)))
+
+
+def test_fast_cos_sin_matches_numpy():
+    from iamp_jax.robot._robot import _cos_sin
+
+    x = np.linspace(-50, 50, 200001, dtype=np.float32)
+    c, s = jax.jit(_cos_sin)(x)
+    np.testing.assert_allclose(c, np.cos(x.astype(np.float64)), atol=2e-7)
+    np.testing.assert_allclose(s, np.sin(x.astype(np.float64)), atol=2e-7)
+    dc, ds = jax.jacfwd(lambda v: jnp.stack(_cos_sin(v)))(jnp.float32(0.7))
+    np.testing.assert_allclose([dc, ds], [-np.sin(0.7), np.cos(0.7)], atol=1e-6)

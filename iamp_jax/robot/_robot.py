@@ -37,21 +37,6 @@ def _quat_to_mat(q):
     )
 
 
-def _axis_angle(axis, angle):
-    """(4, 4) rotation about a unit axis (Rodrigues), jnp."""
-    x, y, z = axis[0], axis[1], axis[2]
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    C = 1 - c
-    R = jnp.array(
-        [
-            [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-            [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-            [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
-        ]
-    )
-    return jnp.eye(4, dtype=R.dtype).at[:3, :3].set(R)
-
-
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Robot:
@@ -95,11 +80,8 @@ class Robot:
     """Link index of every collision sphere."""
     sphere_moving: tuple[bool, ...] = field(metadata=dict(static=True), default=())
     """Whether each sphere moves with some joint (spheres on the fixed base do not)."""
-    local_identity: tuple[bool, ...] = field(metadata=dict(static=True), default=())
-    """Whether each link's local rotation is the identity (FK skips the product)."""
     axis_code: tuple[int, ...] = field(metadata=dict(static=True), default=())
     """0-5 for joint axes +x, +y, +z, -x, -y, -z; -1 for any other axis or a fixed link."""
-    anchor_zero: tuple[bool, ...] = field(metadata=dict(static=True), default=())
     self_pairs: tuple[tuple[int, int], ...] = field(metadata=dict(static=True), default=())
     """Sphere index pairs checked for self-collision (see ``_self_pairs``)."""
 
@@ -303,9 +285,7 @@ class Robot:
                 j, k = joint_of[k] >= 0, parents[k]
             moving.append(j)
         f32 = lambda a: jnp.asarray(np.asarray(a, np.float64), jnp.float32)  # noqa: E731
-        local_np = np.asarray(kin["local"], np.float64)
         axis_np = np.asarray(kin["axis"], np.float64)
-        anchor_np = np.asarray(kin["anchor"], np.float64)
         codes = []
         for i, ax in enumerate(axis_np):
             hit = [c for c in range(6) if np.allclose(ax, np.eye(3)[c % 3] * (1 - 2 * (c // 3)))]
@@ -328,9 +308,7 @@ class Robot:
             name=kin.pop("name"),
             sphere_link=tuple(link_of),
             sphere_moving=tuple(moving[i] for i in link_of),
-            local_identity=tuple(bool(np.allclose(T[:3, :3], np.eye(3))) for T in local_np),
             axis_code=tuple(codes),
-            anchor_zero=tuple(bool(np.allclose(a, 0)) for a in anchor_np),
         )
         return dataclasses.replace(robot, self_pairs=_self_pairs(robot))
 
@@ -347,57 +325,109 @@ class Robot:
         """World frames of every link.
 
         Args:
-          q: (dof,) joint values, rad (m for prismatic joints).
+          q: (dof,) joint values, rad (m for prismatic joints), or (..., dof) for a batch
+            (faster than ``vmap``: the batch stays the minor axis until the output).
 
         Returns:
-          (L, 4, 4) link frames in kinematic order; the last is the flange / tool frame.
+          (..., L, 4, 4) link frames in kinematic order; the last is the flange / tool frame.
         """
+        q = self._check_q(q)
+        F = jnp.stack(self._frames(q))  # (L, 12, *batch)
+        batch = q.shape[:-1]
+        top = jnp.swapaxes(F.reshape((self.n_links, 4, 3) + batch), 1, 2)  # (L, 3, 4, *batch)
+        bottom = jnp.broadcast_to(
+            jnp.eye(4, dtype=F.dtype)[3].reshape((1, 1, 4) + (1,) * len(batch)),
+            (self.n_links, 1, 4) + batch,
+        )
+        out = jnp.concatenate([top, bottom], axis=1)  # (L, 4, 4, *batch)
+        return jnp.moveaxis(out, (0, 1, 2), (-3, -2, -1))
+
+    def _check_q(self, q):
         q = jnp.asarray(q)
-        if q.shape[-1:] != (self.dof,) or q.ndim != 1:
-            raise ValueError(f"q must have shape ({self.dof},) for {self.name}, got {q.shape}.")
-        Rs, ps = self._frames(q)
-        top = jnp.concatenate([jnp.stack(Rs), jnp.stack(ps)[:, :, None]], axis=2)
-        bottom = jnp.broadcast_to(jnp.eye(4, dtype=top.dtype)[3], (len(Rs), 1, 4))
-        return jnp.concatenate([top, bottom], axis=1)
+        if q.ndim == 0 or q.shape[-1] != self.dof:
+            raise ValueError(
+                f"q must have shape ({self.dof},) or (..., {self.dof}) for {self.name}, got "
+                f"{q.shape}."
+            )
+        return q
 
     def _frames(self, q):
-        """Rotations (3, 3) and origins (3,) of every link, specialised on the static
-        structure: identity local rotations are skipped, and a joint about a coordinate axis
-        mixes two columns (4 products) instead of a 3x3 product."""
+        """Frames of every link as (12, *batch) arrays, batch last.
+
+        Row ``3 k + r`` holds entry (r, k) of the link's rotation (column-major) and row
+        ``9 + r`` coordinate r of its origin, m. A link's rows are its parent's rows mixed
+        with coefficients affine in its joint's cos, sin (or value, for prismatic joints):
+        row ``3 k + r`` is ``sum_m R_parent[r, m] M[m, k]`` and row ``9 + r`` is
+        ``p_parent[r] + sum_m R_parent[r, m] v[m]`` (``_link_terms``). Each is one elementwise
+        op over the whole batch, whose minor axis is the batch: (B, 3) or (B, 3, 3)
+        intermediates vectorise badly on XLA:CPU. ``_materialise`` computes cos, sin and
+        every link once (XLA:CPU would otherwise recompute them inside every consumer);
+        ``_cos_sin`` vectorises where XLA:CPU's cos and sin do not.
+
+        Args:
+          q: (*batch, dof) joint values, rad (m for prismatic joints).
+
+        Returns:
+          L arrays (12, *batch) of dtype ``result_type(q, local)``.
+        """
         dtype = jnp.result_type(q, self.local)
-        local = self.local.astype(dtype)
-        Rs, ps, prismatic = [], [], self.prismatic
+        qt = jnp.moveaxis(q.astype(dtype), -1, 0)  # (dof, *batch)
+        ex = lambda v: v.reshape(v.shape + (1,) * (qt.ndim - 1))  # noqa: E731
+        cs = _materialise(jnp.concatenate(_cos_sin(qt)))
+        terms = self._link_terms(dtype)
+        base = jnp.concatenate([self.base[:3, :3].T.reshape(9), self.base[:3, 3]]).astype(dtype)
+        base = jnp.broadcast_to(ex(base), (12,) + qt.shape[1:])
+        own = ex(jnp.asarray([0.0] * 9 + [1.0] * 3, dtype))  # the parent origin carries over
+        Xs = []
         for i, (p, j) in enumerate(zip(self.parents, self.joint_of)):
-            if p < 0:
-                Rp, pp = self.base[:3, :3].astype(dtype), self.base[:3, 3].astype(dtype)
+            X = base if p < 0 else Xs[p]
+            if j < 0:
+                xy = [None, None]
+            elif self.prismatic[j]:
+                xy = [qt[j], None]
             else:
-                Rp, pp = Rs[p], ps[p]
-            pos = pp + _rot(Rp, local[i, :3, 3])
-            R = Rp if self.local_identity[i] else _rotm(Rp, local[i, :3, :3])
-            if j >= 0 and prismatic[j]:
-                code = self.axis_code[i]  # translate along the axis, in the link frame
-                if code >= 0:
-                    pos = pos + R[:, code % 3] * (q[j] * (1.0 if code < 3 else -1.0))
-                else:
-                    pos = pos + _rot(R, self.axis[i].astype(dtype) * q[j])
-            elif j >= 0:
-                code = self.axis_code[i]
-                if code >= 0:
-                    c, sn = jnp.cos(q[j]), jnp.sin(q[j]) * (1.0 if code < 3 else -1.0)
-                    k = code % 3
-                    a, b = (k + 1) % 3, (k + 2) % 3  # rotation mixes columns a and b
-                    cols = [R[:, 0], R[:, 1], R[:, 2]]
-                    cols[a], cols[b] = c * cols[a] + sn * cols[b], c * cols[b] - sn * cols[a]
-                    Rj = jnp.stack(cols, axis=1)
-                else:
-                    Rj = _rotm(R, _axis_angle(self.axis[i].astype(dtype), q[j])[:3, :3])
-                if not self.anchor_zero[i]:
-                    an = self.anchor[i].astype(dtype)
-                    pos = pos + _rot(R, an) - _rot(Rj, an)  # rotate about the anchor
-                R = Rj
-            Rs.append(R)
-            ps.append(pos)
-        return Rs, ps
+                xy = [cs[j], cs[self.dof + j]]
+            out = own * X
+            for m in range(3):
+                coef = ex(terms[0][i, m])
+                for w, x in zip(terms[1:], xy):
+                    if x is not None:
+                        coef = coef + ex(w[i, m]) * x
+                out = out + jnp.tile(X[3 * m : 3 * m + 3], (4,) + (1,) * (qt.ndim - 1)) * coef
+            Xs.append(_materialise(out))
+        return Xs
+
+    def _link_terms(self, dtype):
+        """Coefficients of ``_frames``: three (L, 3, 12) arrays ``W0, W1, W2``; link i's
+        coefficient of parent row ``3 m + r`` in its row ``3 k + r`` (and ``9 + r``) is
+        ``W0 + W1 x + W2 y`` at ``[i, m, 3 k + r]``, with (x, y) = (cos, sin) of a revolute
+        or continuous joint's value and x = the value of a prismatic joint (m).
+
+        A revolute joint about the unit axis a through the anchor n turns by
+        ``aa' + c (I - aa') + s [a]x``; rotating about n shifts the origin by
+        ``M_local (n - rot n)``.
+        """
+        local = self.local.astype(dtype)
+        Ml, t = local[:, :3, :3], local[:, :3, 3]  # (L, 3, 3), (L, 3)
+        a, n = self.axis.astype(dtype), self.anchor.astype(dtype)
+        aa = a[:, :, None] * a[:, None, :]
+        cross = jnp.cross(a[:, None, :], -jnp.eye(3, dtype=dtype)[None])  # [a]x, (L, 3, 3)
+        eye = jnp.broadcast_to(jnp.eye(3, dtype=dtype), aa.shape)
+        mv = lambda M, v: jnp.einsum("lij,lj->li", M, v)  # noqa: E731
+        revolute = np.array([j >= 0 and not self.prismatic[j] for j in self.joint_of])
+        prismatic = np.array([j >= 0 and self.prismatic[j] for j in self.joint_of])
+        rev = revolute[:, None, None]
+        M0 = jnp.where(rev, Ml @ aa, Ml)
+        M1 = jnp.where(rev, Ml @ (eye - aa), 0.0)
+        M2 = jnp.where(rev, Ml @ cross, 0.0)
+        v0 = t + jnp.where(revolute[:, None], mv(Ml, n) - mv(M0, n), 0.0)
+        v1 = jnp.where(revolute[:, None], -mv(M1, n), jnp.where(prismatic[:, None], mv(Ml, a), 0.0))
+        v2 = jnp.where(revolute[:, None], -mv(M2, n), 0.0)
+
+        def rows(M, v):  # (L, 3, 12): M[m, k] at rows 3 k + r, v[m] at rows 9 + r
+            return jnp.repeat(jnp.concatenate([M, v[:, :, None]], axis=2), 3, axis=2)
+
+        return rows(M0, v0), rows(M1, v1), rows(M2, v2)
 
     def flange(self, q):
         """(4, 4) pose of the last link (flange / tool)."""
@@ -411,26 +441,29 @@ class Robot:
         """World collision spheres.
 
         Args:
-          q: (dof,) joint angles, rad.
+          q: (dof,) joint angles, rad, or (..., dof) for a batch (faster than ``vmap``).
 
         Returns:
-          (S, 4) sphere centres (m) and radii (m).
+          (..., S, 4) sphere centres (m) and radii (m).
         """
-        q = jnp.asarray(q)
-        if q.shape != (self.dof,):
-            raise ValueError(f"q must have shape ({self.dof},) for {self.name}, got {q.shape}.")
-        return self._spheres_from_frames(*self._frames(q))
+        q = self._check_q(q)
+        S = self._spheres_from_frames(self._frames(q))  # (S, 4, *batch)
+        return jnp.moveaxis(S, (0, 1), (-2, -1))
 
-    def _spheres_from_frames(self, Rs, ps):
-        local = self.sphere_local.astype(Rs[0].dtype)
-        out, start = [], 0
-        for link, n in _runs(self.sphere_link):  # spheres come grouped by link
-            p = local[start : start + n]  # (n, 3) in the link frame
-            R = Rs[link]
-            out.append(ps[link] + p[:, :1] * R[:, 0] + p[:, 1:2] * R[:, 1] + p[:, 2:] * R[:, 2])
-            start += n
-        c = jnp.concatenate(out) if out else jnp.zeros((0, 3), local.dtype)
-        return jnp.concatenate([c, self.sphere_radius[:, None].astype(c.dtype)], axis=1)
+    def _spheres_from_frames(self, Xs):
+        """(S, 4, *batch) sphere centres (m) and radii (m) from ``_frames``, batch last."""
+        batch = Xs[0].shape[1:]
+        dtype = Xs[0].dtype
+        if not self.sphere_link:
+            return jnp.zeros((0, 4) + batch, dtype)
+        ex = lambda v: v.reshape(v.shape + (1,) * len(batch))  # noqa: E731
+        F = jnp.stack(Xs)[np.asarray(self.sphere_link)]  # (S, 12, *batch)
+        local = self.sphere_local.astype(dtype)
+        c = F[:, 9:12]
+        for m in range(3):
+            c = c + F[:, 3 * m : 3 * m + 3] * ex(local[:, m, None])
+        r = jnp.broadcast_to(ex(self.sphere_radius.astype(dtype)[:, None]), (len(c), 1) + batch)
+        return jnp.concatenate([c, r], axis=1)
 
     def lever_arms(self):
         """(S, dof) configuration-independent bound on each sphere centre's distance to
@@ -455,9 +488,9 @@ class Robot:
                 f"q and dq must have shape ({self.dof},) for {self.name}, got {q.shape} "
                 f"and {dq.shape}."
             )
-        Rs, ps = self._frames(q)
-        sph = self._spheres_from_frames(Rs, ps)
-        axes, points = joint_axes(self, Rs, ps)
+        Xs = self._frames(q)
+        sph = self._spheres_from_frames(Xs)
+        axes, points = joint_axes(self, Xs)
         grow = sweep_bound(self, sph[:, :3], axes, points, dq.astype(sph.dtype), levers)
         return sph.at[:, 3].add(grow)
 
@@ -486,26 +519,53 @@ class Robot:
         return jnp.sqrt(d2 + 1e-12) - r
 
 
-def _rot(R, v):
-    """R (3, 3) times v (3,) as a sum of scaled columns: elementwise under vmap (XLA:CPU
-    runs batched tiny dot products one matrix at a time)."""
-    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
+_PI_2 = (1.5703125, 4.837512969970703125e-4, 7.549789948768648e-8)  # pi / 2 in three parts
 
 
-def _rotm(R, M):
-    """R @ M for 3x3 matrices, column by column with ``_rot``."""
-    return jnp.stack([_rot(R, M[:, k]) for k in range(3)], axis=1)
+@jax.custom_jvp
+def _cos_sin(x):
+    """(cos x, sin x), elementwise.
+
+    In float32, one Cody-Waite reduction to ``|r| <= pi / 4`` and Cephes' minimax
+    polynomials (error <= 1e-7 for ``|x| <= 50``): plain elementwise arithmetic, which
+    XLA:CPU vectorises, 10x faster than its cos and sin. Other dtypes use ``jnp``.
+    """
+    if x.dtype != jnp.float32:
+        return jnp.cos(x), jnp.sin(x)
+    k = jnp.round(x * np.float32(2 / np.pi))
+    r = x
+    for part in _PI_2:
+        r = r - k * np.float32(part)
+    z = r * r
+    s = r + r * z * (-1.6666654611e-1 + z * (8.3321608736e-3 + z * -1.9515295891e-4))
+    c = (
+        1.0
+        - 0.5 * z
+        + z * z * (4.166664568298827e-2 + z * (-1.388731625493765e-3 + z * 2.443315711809948e-5))
+    )
+    n = k.astype(jnp.int32) & 3  # quadrant
+    odd = (n & 1) == 1
+    cos, sin = jnp.where(odd, s, c), jnp.where(odd, c, s)
+    return jnp.where(((n + 1) & 2) == 2, -cos, cos), jnp.where((n & 2) == 2, -sin, sin)
 
 
-def _runs(seq):
-    """(value, length) of consecutive runs in seq."""
-    out = []
-    for v in seq:
-        if out and out[-1][0] == v:
-            out[-1][1] += 1
-        else:
-            out.append([v, 1])
-    return [tuple(r) for r in out]
+@_cos_sin.defjvp
+def _cos_sin_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    c, s = _cos_sin(x)
+    return (c, s), (-s * dx, c * dx)
+
+
+def _materialise(x):
+    """x, computed once: an XLA:CPU fusion boundary.
+
+    XLA:CPU fuses a cheap elementwise producer into each of its consumers, recomputing it
+    there (every FK link would recompute its whole chain, and every row the joint's cos and
+    sin). It never fuses across a matrix product, so a product with the identity (exact,
+    for finite x) makes x one buffer, computed once. ``lax.optimization_barrier`` does not:
+    XLA:CPU drops it before fusion.
+    """
+    return jnp.tensordot(jnp.eye(x.shape[0], dtype=x.dtype), x, 1)
 
 
 _MJ_KINDS = {2: "sphere", 3: "capsule", 4: "ellipsoid", 5: "cylinder", 6: "box", 7: "mesh"}

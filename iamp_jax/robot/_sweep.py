@@ -119,17 +119,22 @@ def lever_arms(robot) -> jnp.ndarray:
     return jnp.stack(cols, axis=1) if cols else jnp.zeros((robot.n_spheres, 0), dtype)
 
 
-def joint_axes(robot, Rs, ps):
-    """World axis directions (dof, 3) and anchor points (dof, 3) from FK frames."""
+def joint_axes(robot, frames):
+    """World axis directions (dof, 3) and anchor points (dof, 3), m, from the frames of
+    ``Robot._frames`` (per link (12,): the rotation column by column, then the origin).
+    Rotations are sums of scaled columns: elementwise under vmap (XLA:CPU runs batched tiny
+    dot products one matrix at a time)."""
     drive = _driven_link(robot)
-    dtype = Rs[0].dtype
+    dtype = frames[0].dtype
+
+    def rot(X, v):  # R v
+        return X[0:3] * v[0] + X[3:6] * v[1] + X[6:9] * v[2]
+
     dirs, pts = [], []
     for j in range(robot.dof):
-        i = drive[j]
-        R = Rs[i]
-        ax, an = robot.axis[i].astype(dtype), robot.anchor[i].astype(dtype)
-        dirs.append(R[:, 0] * ax[0] + R[:, 1] * ax[1] + R[:, 2] * ax[2])
-        pts.append(ps[i] + R[:, 0] * an[0] + R[:, 1] * an[1] + R[:, 2] * an[2])
+        X, i = frames[drive[j]], drive[j]
+        dirs.append(rot(X, robot.axis[i].astype(dtype)))
+        pts.append(X[9:12] + rot(X, robot.anchor[i].astype(dtype)))
     return jnp.stack(dirs), jnp.stack(pts)
 
 
