@@ -6,6 +6,10 @@ straight line, delta 0.95, 24 waypoints over 3 s), plus the crossing problem (ii
 4 hypotheses x 22 spheres). Nothing in it is tuned to a planner configuration: the
 problems are drawn with fixed seeds by the same generator the safety tests use.
 
+The baseline row is the straight line (start 0 of every configuration, a minimum-jerk
+path from start to goal) verified as it is: how often it is already feasible, and how
+smooth (its time includes the compile of each problem, so only its other columns count).
+
 Per configuration: compile time (one program per robot and problem shape), time to
 result p50 and p99 over the problems (each the median of 3 runs; with 21 problems p99
 is the slowest), success rate (status ok), smoothness (eq. 12 on the returned
@@ -36,17 +40,19 @@ from iamp_jax.robot import fetch_arm, iiwa14
 T = 24
 # the quality reference of issue 7/8: 32 starts x 100 iterations of plain Adam
 REFERENCE = PlannerConfig(n_waypoints=T, n_starts=32, n_iters=100, **PLAIN)
-DEFAULT = PlannerConfig(n_waypoints=T)  # covariant, 8 starts, <= 40 iterations, early stop
+DEFAULT = PlannerConfig(n_waypoints=T)  # covariant, 6 starts, <= 40 iterations, stop every 5
 CONFIGS = {
     "reference: 32 starts x 100 plain Adam": REFERENCE,
     "covariant 32 x 100, no early stop": dataclasses.replace(
         DEFAULT, n_starts=32, n_iters=100, stop_every=0
     ),
-    "default: covariant 8 x 40 (lr 0.05), early stop": DEFAULT,
+    "default: covariant 6 x 40 (lr 0.05), early stop every 5": DEFAULT,
     "default, no early stop": dataclasses.replace(DEFAULT, stop_every=0),
     "default with lr 0.2": dataclasses.replace(DEFAULT, learning_rate=0.2),
+    "previous default: 8 starts, early stop every 10": dataclasses.replace(
+        DEFAULT, n_starts=8, stop_every=10
+    ),
     "default with 4 starts": dataclasses.replace(DEFAULT, n_starts=4),
-    "default with 16 starts": dataclasses.replace(DEFAULT, n_starts=16),
 }
 
 
@@ -100,17 +106,35 @@ def solve(config: PlannerConfig, suite):
     return compile_s, rows
 
 
+def straight_line(suite):
+    """The baseline: start 0 (the minimum-jerk straight line), verified, not optimised."""
+    line = jax.jit(lambda p: iamp.planner.initial_trajectories(p, DEFAULT)[0])
+    check = jax.jit(lambda q, p: iamp.planner.verify(q, p, DEFAULT).feasible)
+    compile_s, rows = 0.0, []
+    for name, p in suite:
+        t0 = time.perf_counter()
+        q = block(line(p))
+        ok = bool(block(check(q, p)))
+        dt = float(p.times[1] - p.times[0])
+        rows.append(dict(problem=name, ms=1e3 * (time.perf_counter() - t0), ok=ok,
+                         smooth=float(smoothness(q, dt)), clearance=human_clearance(p, q),
+                         iterations=0))  # fmt: skip
+    return compile_s, rows
+
+
 def run(n: int = 10, out: str | None = None):
     suite = problems(n)
     results = {name: solve(cfg, suite) for name, cfg in CONFIGS.items()}
-    solved_by_all = np.all([[r["ok"] for r in rows] for _, rows in results.values()], axis=0)
+    results["baseline: the straight line, verified (no optimisation)"] = straight_line(suite)
+    planners = [rows for name, (_, rows) in results.items() if not name.startswith("baseline")]
+    solved_by_all = np.all([[r["ok"] for r in rows] for rows in planners], axis=0)
     ref_rows = next(iter(results.values()))[1]
     ref_smooth = np.median([r["smooth"] for r, s in zip(ref_rows, solved_by_all) if s])
     table = []
     for name, (compile_s, rows) in results.items():
         ms = np.array([r["ms"] for r in rows])
         ok = np.array([r["ok"] for r in rows])
-        sm = np.median([r["smooth"] for r, s in zip(rows, solved_by_all) if s])
+        sm = np.median([r["smooth"] for r, s in zip(rows, solved_by_all) if s] or [np.nan])
         table.append(dict(
             config=name, problems=len(rows), compile_s=compile_s,
             p50_ms=float(np.percentile(ms, 50)), p99_ms=float(np.percentile(ms, 99)),

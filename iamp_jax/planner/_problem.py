@@ -99,8 +99,11 @@ class PlannerConfig:
 
     n_waypoints: int = 24
     """Trajectory points including start and goal."""
-    n_starts: int = 8
-    """Initial trajectories (Theorem 2): the straight line plus random milestones."""
+    n_starts: int = 6
+    """Initial trajectories (Theorem 2): the straight line plus random milestones. With
+    early stopping every 5 iterations, 6 starts solved all 21 problems of
+    ``bench/bench_plan_suite.py`` as 8 did, in half the time; Theorem 2's per-start
+    success of 0.55 on the crossing problem puts the chance that all 6 fail at 0.8 %."""
     n_iters: int = 40
     """The most iterations (early stopping, ``stop_every``, usually ends sooner)."""
     learning_rate: float = 0.05
@@ -119,7 +122,7 @@ class PlannerConfig:
     ``smoothing_basis``), so that a step moves smooth bumps instead of single waypoints.
     Plain Adam moves every waypoint by about the learning rate whatever its gradient,
     which leaves zig-zags of order lr / dt^2 in the accelerations."""
-    stop_every: int = 10
+    stop_every: int = 5
     """Early stopping (0: off, run all ``n_iters``). Otherwise the iterations run in
     blocks of this many (the last one partial if ``n_iters`` is not a multiple). After a
     block in which the cheapest start's cost fell by less than ``stop_tol`` (relative),
