@@ -161,10 +161,12 @@ def run(starts: int = 32, out: str | None = None):
     rows.append(
         dict(impl=f"Python loop over the same {starts} starts", run_ms=loop * 1e3, status=status)
     )
-    _, _, _, cd, rd, resd = _step(PlannerConfig(n_waypoints=24))
+    default = PlannerConfig(n_waypoints=24)
+    _, _, _, cd, rd, resd = _step(default)
     rows.append(
         dict(
-            impl="default: covariant 8 starts, <= 40 iterations, early stop",
+            impl=f"default: covariant {default.n_starts} starts, <= {default.n_iters} "
+            f"iterations, early stop every {default.stop_every}",
             compile_s=cd,
             run_ms=rd * 1e3,
             status=resd.status_name,
