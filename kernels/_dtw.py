@@ -6,7 +6,7 @@ import jax.numpy as jnp
 
 from ._alignment import align, band_mask, pair_costs
 from ._rows import ROW_MAX, row_align
-from ._validate import check_lengths, check_series
+from ._validate import check_lengths, check_pair, check_series
 
 __all__ = ["dtw", "dtw_matrix"]
 
@@ -54,13 +54,7 @@ def dtw_matrix(X, Y=None, *, sakoe_chiba_radius=None, x_lengths=None, y_lengths=
     """
     if sakoe_chiba_radius is not None and (x_lengths is not None or y_lengths is not None):
         raise ValueError("sakoe_chiba_radius cannot be combined with ragged lengths.")
-    if Y is None and y_lengths is not None:
-        raise ValueError("y_lengths needs Y: with Y=None the self matrix of X uses x_lengths.")
-    symmetric = Y is None or (Y is X and y_lengths is x_lengths)
-    if symmetric:
-        Y, y_lengths = X, x_lengths
-    X = check_series(X, "X", batched=True)
-    Y = check_series(Y, "Y", batched=True)
+    X, Y, x_lengths, y_lengths, symmetric = check_pair(X, Y, x_lengths, y_lengths, "self matrix")
     (A, n, _), (B, m, _) = X.shape, Y.shape
     if m > ROW_MAX or X.shape[-1] != Y.shape[-1]:  # the anti-diagonal engine (it validates)
         costs, xl, yl = pair_costs(X, Y, x_lengths, y_lengths)

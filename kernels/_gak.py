@@ -21,7 +21,7 @@ import numpy as np
 
 from ._alignment import align, pair_costs
 from ._rows import GAK_ROW_MAX, local_gak_cost, paired_align, row_align
-from ._validate import check_lengths, check_series, is_concrete
+from ._validate import check_lengths, check_pair, check_series, is_concrete
 
 __all__ = ["gak", "gak_matrix", "log_gak_matrix", "log_gak_self", "gak_sigma"]
 
@@ -119,13 +119,7 @@ def log_gak_matrix(
     Returns:
       (A, B) log kernel values (<= 0 when normalised).
     """
-    if Y is None and y_lengths is not None:
-        raise ValueError("y_lengths needs Y: with Y=None the self Gram of X uses x_lengths.")
-    symmetric = Y is None or (Y is X and y_lengths is x_lengths)
-    if symmetric:
-        Y, y_lengths = X, x_lengths
-    X = check_series(X, "X", batched=True)
-    Y = check_series(Y, "Y", batched=True)
+    X, Y, x_lengths, y_lengths, symmetric = check_pair(X, Y, x_lengths, y_lengths, "self Gram")
     sigma = _check_sigma(sigma)
     cross = _log_unnormalised(X, Y, sigma, x_lengths, y_lengths, False, symmetric)
     if not normalize:

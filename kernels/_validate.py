@@ -6,7 +6,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["is_concrete", "check_finite", "as_float", "check_series", "check_lengths"]
+__all__ = [
+    "is_concrete",
+    "check_finite",
+    "as_float",
+    "check_series",
+    "check_lengths",
+    "check_pair",
+]
 
 
 def as_float(x, name: str):
@@ -61,3 +68,20 @@ def check_lengths(lengths, count: int, n: int, name: str):
         if lo < 1 or hi > n:
             raise ValueError(f"{name} must lie in [1, {n}], got values in [{lo}, {hi}].")
     return lengths.astype(jnp.int32)
+
+
+def check_pair(X, Y, x_lengths, y_lengths, what: str):
+    """Validate the two batches of a pairwise matrix; ``Y=None`` (or ``Y is X`` with the
+    same lengths) is the symmetric self matrix of X.
+
+    Returns:
+      ``(X, Y, x_lengths, y_lengths, symmetric)``, the series as float arrays.
+    """
+    if Y is None and y_lengths is not None:
+        raise ValueError(f"y_lengths needs Y: with Y=None the {what} of X uses x_lengths.")
+    symmetric = Y is None or (Y is X and y_lengths is x_lengths)
+    if symmetric:
+        Y, y_lengths = X, x_lengths
+    X = check_series(X, "X", batched=True)
+    Y = X if symmetric else check_series(Y, "Y", batched=True)
+    return X, Y, x_lengths, y_lengths, symmetric
