@@ -1,5 +1,5 @@
-"""Shared fixtures: float64 switch, seeded generators, the shared data folder; one
-compilation cache per test session."""
+"""Shared fixtures: float64 switch, seeded generators, the shared data folder; an opt-in
+compilation cache per test session (IAMP_TEST_CACHE=1)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,11 @@ from pathlib import Path
 # the in-process jit caches that the no-recompile tests count are untouched, and the
 # folder is new each session and removed afterwards, so a run's timings never depend on
 # an earlier run. Set JAX_COMPILATION_CACHE_DIR yourself to use (and keep) your own cache.
-if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+# Off unless IAMP_TEST_CACHE=1: in two clean-clone runs, writing an entry
+# (``executable.serialize()``, jax 0.10.2, XLA:CPU) crashed an xdist worker with a
+# segfault, once in an SPGP fit through GAK and once in the IK.
+_CACHE = os.environ.get("IAMP_TEST_CACHE") == "1"
+if _CACHE and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="iamp-jax-tests-")
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     os.environ["IAMP_TEST_CACHE_OWNER"] = str(os.getpid())
@@ -24,7 +28,8 @@ import jax  # noqa: E402  (after the cache settings are in the environment)
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+if "JAX_COMPILATION_CACHE_DIR" in os.environ:
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ:
     jax.config.update(
         "jax_persistent_cache_min_compile_time_secs",
