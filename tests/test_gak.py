@@ -189,3 +189,18 @@ def test_gradient_through_the_self_gram(x64, rng):
     e[1, 3, 0] = 1e-6
     fd = (float(f(X + e)) - float(f(X - e))) / 2e-6
     np.testing.assert_allclose(g[1, 3, 0], fd, rtol=1e-5)
+
+
+def test_precomputed_normalisers(rng):
+    X = rng.normal(size=(4, 9, 3)).astype(np.float32)
+    Y = rng.normal(size=(5, 7, 3)).astype(np.float32)
+    norms = kernels.log_gak_self(Y, 2.0)
+    cross = kernels.log_gak_matrix(Y, None, 2.0, normalize=False)
+    np.testing.assert_allclose(np.asarray(norms), np.diag(np.asarray(cross)), rtol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(kernels.gak_matrix(X, Y, 2.0, y_log_self=norms)),
+        np.asarray(kernels.gak_matrix(X, Y, 2.0)),
+        rtol=1e-5,
+    )
+    with pytest.raises(ValueError, match="y_log_self must have shape"):
+        kernels.gak_matrix(X, Y, 2.0, y_log_self=norms[:3])
