@@ -170,3 +170,20 @@ def test_pure_current_pose_kernel_ignores_earlier_frames():
         IVM(now_weight=1.5)
     with pytest.raises(ValueError, match="now_frames"):
         IVM(now_frames=0)
+
+
+def test_selection_compiles_one_refit_program_per_slot_count():
+    # the grown import sets differ in size per fold and bandwidth; padded to the slot
+    # count, the warm-started lam path reuses one compiled Newton step
+    from iamp_jax.predict import _ivm
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(63, 10, 2)).astype(np.float32)
+    y = np.arange(63) % 3
+    X += 0.6 * y[:, None, None]
+    before = _ivm._newton._cache_size()
+    # every fold trains on >= 36 rows, so all growths have 30 slots; tol stops them early
+    clf = IVM(max_import=30, now_grid=(0.0,), tol=1e-2).fit(X, y, groups=np.arange(63) % 7)
+    assert clf.selection_ is not None and len(clf.selection_) == 3 * 5
+    assert len(clf.import_indices_) < 30
+    assert _ivm._newton._cache_size() - before <= 1

@@ -268,6 +268,16 @@ def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
     return jnp.where(cand_ok, H, jnp.inf)
 
 
+def _pad_imports(idx, alpha, M):
+    """Pad a grown import set (n,) and its coefficients (n, C-1) to M slots, with the
+    (M,) activity mask: the refits then compile once per slot count, not per set size."""
+    pad = M - len(idx)
+    mask = np.concatenate([np.ones(len(idx)), np.zeros(pad)])
+    idx = np.concatenate([idx, np.zeros(pad, idx.dtype)])
+    alpha = np.concatenate([alpha, np.zeros((pad, alpha.shape[1]))])
+    return idx, alpha, mask
+
+
 def _heldout_score(K, rows, idx, alpha, yi):
     """(errors, summed negative log-likelihood) of rows under the fit (host-side)."""
     F = K[np.ix_(rows, idx)] @ alpha
@@ -483,7 +493,7 @@ class IVM:
         N = K.shape[0]
         C = len(self.classes_)
         Y = np.eye(C)[yi]
-        M = min(self.max_import or N, int(allowed.sum()))
+        M = self._slots(N, allowed)
         idx = np.zeros(M, np.int32)
         mask = np.zeros(M)
         alpha = np.zeros((M, C - 1))
@@ -506,6 +516,10 @@ class IVM:
         bar.close()
         n = int(mask.sum())
         return idx[:n].copy(), alpha[:n].copy(), hist
+
+    def _slots(self, N, allowed):
+        """Import slots of a growth (its compiled size): min(max_import, candidates)."""
+        return min(self.max_import or N, int(allowed.sum()))
 
     @staticmethod
     def _refit(Kj, idx, mask, alpha, Yj, rj, lam, steps):
@@ -620,7 +634,7 @@ class IVM:
                     continue
                 r = train.astype(np.float64)
                 idx, alpha, _ = self._grow(K, yall, r, mid, train)
-                mask = np.ones(len(idx))
+                idx, alpha, mask = _pad_imports(idx, alpha, self._slots(N, train))
                 for lam in lams:  # a warm-started regularisation path on this import set
                     alpha, _ = self._refit(Kj, idx, mask, alpha, Yj, jnp.asarray(r), lam, 4)
                     got = np.array(_heldout_score(K, fold, idx, alpha, yall))
