@@ -268,16 +268,6 @@ def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
     return jnp.where(cand_ok, H, jnp.inf)
 
 
-def _pad_imports(idx, alpha, M):
-    """Pad a grown import set (n,) and its coefficients (n, C-1) to M slots, with the
-    (M,) activity mask: the refits then compile once per slot count, not per set size."""
-    pad = M - len(idx)
-    mask = np.concatenate([np.ones(len(idx)), np.zeros(pad)])
-    idx = np.concatenate([idx, np.zeros(pad, idx.dtype)])
-    alpha = np.concatenate([alpha, np.zeros((pad, alpha.shape[1]))])
-    return idx, alpha, mask
-
-
 def _heldout_score(K, rows, idx, alpha, yi):
     """(errors, summed negative log-likelihood) of rows under the fit (host-side)."""
     F = K[np.ix_(rows, idx)] @ alpha
@@ -432,7 +422,9 @@ class IVM:
             self.selection_seconds_ = time.perf_counter() - t0
             K = self._full_gram(Z, lengths, sigma, w, now_sigma)
             r = np.ones(n)
-            idx, alpha, hist = self._grow(K, yi, r, lam, np.ones(n, bool))
+            idx, alpha, mask, hist = self._grow(K, yi, r, lam, np.ones(n, bool))
+            m = int(mask.sum())
+            idx, alpha = idx[:m], alpha[:m]
         self.sigma_, self.lam_, self.now_weight_ = sigma, lam, w
         self.fit_seconds_ = time.perf_counter() - t0
         self.import_indices_ = idx
@@ -489,11 +481,16 @@ class IVM:
         return K
 
     def _grow(self, K, yi, r, lam, allowed):
-        """Greedy import-set growth on the rows with weight r > 0 (candidates: allowed)."""
+        """Greedy import-set growth on the rows with weight r > 0 (candidates: allowed).
+
+        Returns ``(idx (M,), alpha (M, C-1), mask (M,), H per round)`` over all M =
+        min(max_import, candidates) slots, the active ones first: refits on them compile
+        once per slot count, not once per grown size.
+        """
         N = K.shape[0]
         C = len(self.classes_)
         Y = np.eye(C)[yi]
-        M = self._slots(N, allowed)
+        M = min(self.max_import or N, int(allowed.sum()))
         idx = np.zeros(M, np.int32)
         mask = np.zeros(M)
         alpha = np.zeros((M, C - 1))
@@ -514,12 +511,7 @@ class IVM:
             if k >= 1 and abs(hist[-2] - hist[-1]) < self.tol * abs(hist[-1]):
                 break
         bar.close()
-        n = int(mask.sum())
-        return idx[:n].copy(), alpha[:n].copy(), hist
-
-    def _slots(self, N, allowed):
-        """Import slots of a growth (its compiled size): min(max_import, candidates)."""
-        return min(self.max_import or N, int(allowed.sum()))
+        return idx, alpha, mask, hist
 
     @staticmethod
     def _refit(Kj, idx, mask, alpha, Yj, rj, lam, steps):
@@ -633,8 +625,7 @@ class IVM:
                 if len(np.unique(yall[train])) < len(self.classes_):
                     continue
                 r = train.astype(np.float64)
-                idx, alpha, _ = self._grow(K, yall, r, mid, train)
-                idx, alpha, mask = _pad_imports(idx, alpha, self._slots(N, train))
+                idx, alpha, mask, _ = self._grow(K, yall, r, mid, train)
                 for lam in lams:  # a warm-started regularisation path on this import set
                     alpha, _ = self._refit(Kj, idx, mask, alpha, Yj, jnp.asarray(r), lam, 4)
                     got = np.array(_heldout_score(K, fold, idx, alpha, yall))
