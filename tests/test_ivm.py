@@ -23,6 +23,7 @@ def fitted(gunpoint):
     return IVM().fit(Xtr, ytr)  # sigma and lam by cross-validation
 
 
+@pytest.mark.slow
 def test_gunpoint_accuracy_beats_1nn_dtw_and_matches_svc(gunpoint, fitted):
     Xtr, ytr, Xte, yte = gunpoint
     acc = np.mean(fitted.predict(Xte) == yte)

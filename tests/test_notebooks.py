@@ -18,6 +18,7 @@ def test_notebooks_exist_without_outputs():
         assert all(not c.get("outputs") for c in cells if c["cell_type"] == "code"), p
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_executes(path, tmp_path):
     nbformat = pytest.importorskip("nbformat")

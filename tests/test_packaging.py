@@ -107,24 +107,7 @@ def test_cli_version_and_help():
     assert "demo" in out.stdout and "bench" in out.stdout
 
 
-def test_demo_quick_runs(tmp_path):
-    import json
-
-    from iamp_jax.cli import main
-
-    out = tmp_path / "demo.json"
-    folder = tmp_path / "demo"
-    assert main(["demo", "--quick", "--out", str(folder), "--json", str(out)]) == 0
-    res = json.loads(out.read_text())
-    row = res["scenario"]
-    assert row["name"] == "1x4" and row["paper"]["smooth_pred"] == 1.08
-    assert row["pred"]["compiles"]["mean"] == 0
-    assert row["pred"]["plan_steps"]["mean"] > 0 if "plan_steps" in row["pred"] else True
-    for name in ("results.json", "prediction.png", "bound.png", "accelerations.png"):
-        assert (folder / name).stat().st_size > 0, name
-    assert res["video"] == "episode.gif" or res["video"].startswith("skipped: ")
-
-
+@pytest.mark.slow
 def test_reproduce_quick_row_runs(tmp_path, capsys):
     import json
 

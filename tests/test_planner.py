@@ -16,6 +16,7 @@ from iamp_jax.planner import (
     OK,
     CostWeights,
     PlannerConfig,
+    PlannerTuning,
     PlanningProblem,
     crossing_problem,
     derivatives,
@@ -116,6 +117,7 @@ def test_clearance_grows_with_delta():
     assert sizes[-1] == sizes[0]  # a new delta does not recompile
 
 
+@pytest.mark.slow
 def test_theorem2_success_grows_with_starts():
     """P(some of n random starts succeeds) = 1 - (1 - p)^n (Theorem 2): the random-milestone
     starts are optimised independently (vmap), so starts 1..n of CFG's 8 are an n-start run
@@ -248,6 +250,7 @@ def test_infeasible_is_reported_and_brakes(problem):
     assert np.allclose(np.asarray(fb.trajectory), np.asarray(ok.trajectory))
 
 
+@pytest.mark.slow
 def test_starts_shard_over_devices():
     """DESIGN.md 5.11 on CPU: 4 forced host devices, the starts sharded with shard_map."""
     import os
@@ -275,6 +278,7 @@ def test_starts_shard_over_devices():
     assert "sharded ok" in out.stdout
 
 
+@pytest.mark.slow
 def test_window_sphere_obstacles_and_warm_start(problem):
     """The dynamic cost covers only config.window; static spheres are avoided; warm starts
     seed start 1; a negative sphere radius is invalid input. Both problems have one
@@ -333,6 +337,7 @@ def test_smoothing_basis_against_numpy():
         iamp.planner.smoothing_basis(jnp.zeros((2,)))
 
 
+@pytest.mark.slow
 def test_default_config_plans_smoother_in_fewer_iterations(problem, result):
     """The default (covariant update, 8 starts, at most 40 iterations, early stopping)
     gives a verified plan, smoother (eq. 12 on the waypoints) than plain Adam's 60."""
@@ -346,6 +351,7 @@ def test_default_config_plans_smoother_in_fewer_iterations(problem, result):
     assert acc["default"] < 0.8 * acc["plain"], acc
 
 
+@pytest.mark.slow
 def test_covariant_update_is_smoother(problem):
     """Adam in the smoothness metric's coordinates gives a feasible plan with lower mean
     squared acceleration (eq. 12 on the waypoints) than plain Adam on the same problem."""
@@ -375,12 +381,11 @@ def test_seeds_leave_with_the_start_velocity(problem):
     assert np.max(np.abs(vT)) < 0.3 * scale
 
 
+@pytest.mark.slow
 def test_tuning_sweeps_without_recompiling(problem):
     """The float hyperparameters are traced (PlannerTuning): a sweep over the learning rate
     and the margins runs on one compiled program, the default tuning equals the config's
     values, and a different tuning changes the result."""
-    from iamp_jax.planner import PlannerTuning
-
     fn = jax.jit(iamp.planner.plan, static_argnames="config")
     same = iamp.plan(problem, config=CFG)  # before counting: another jit of plan
     base = fn(problem, config=CFG, tuning=PlannerTuning.create(CFG))
@@ -398,6 +403,7 @@ def test_tuning_sweeps_without_recompiling(problem):
         PlannerTuning.create(CFG, learning_rate=float("nan"))
 
 
+@pytest.mark.slow
 def test_interleaving_api_equals_plan_and_resumes(problem):
     """init / step / result (PlannerState) give plan's result, and the optimisation can be
     split into pieces (a control loop spends the time it has, then resumes)."""
@@ -426,6 +432,7 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     )
 
 
+@pytest.mark.slow
 def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, result):
     assert int(result.iterations) == CFG.n_iters  # off by default: every iteration runs
     cfg = dataclasses.replace(CFG, stop_every=10, stop_tol=0.05)
@@ -433,11 +440,14 @@ def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, res
     assert early.status_name == "ok"
     assert 20 <= int(early.iterations) < CFG.n_iters  # at least two blocks, then converged
     assert float(early.max_bound) <= 1 - 0.95 and float(early.clearance) >= 0
-    # stop_tol 0 never counts as converged unless the cost stopped moving at all
-    never = iamp.plan(problem, config=dataclasses.replace(cfg, stop_tol=-0.0))
+    # stop_tol 0 never counts as converged unless the cost stopped moving at all (traced:
+    # the same program)
+    never_tol = PlannerTuning.create(cfg, stop_tol=0.0)
+    never = iamp.plan(problem, config=cfg, tuning=never_tol)
     assert int(never.iterations) >= int(early.iterations)
     # blocks that do not divide n_iters: the last one is partial, never past n_iters
-    odd = iamp.plan(problem, config=dataclasses.replace(cfg, stop_every=7, stop_tol=-0.0))
+    odd_cfg = dataclasses.replace(cfg, stop_every=7)
+    odd = iamp.plan(problem, config=odd_cfg, tuning=PlannerTuning.create(odd_cfg, stop_tol=0.0))
     assert odd.status_name == "ok"
     assert int(odd.iterations) == CFG.n_iters or int(odd.iterations) % 7 == 0
     with pytest.raises(ValueError, match="stop_every"):

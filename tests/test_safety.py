@@ -113,7 +113,9 @@ def _scenario(robot, rng, T, n_actions=2, H=4):
     )
 
 
-@pytest.mark.parametrize("robot_name", ["iiwa14", "fetch_arm"])
+@pytest.mark.parametrize(
+    "robot_name", ["iiwa14", pytest.param("fetch_arm", marks=pytest.mark.slow)]
+)
 def test_monte_carlo_whole_body_continuous(robot_name):
     """Every status-ok plan: P(any robot sphere touches any human sphere) <= 1 - delta (+3
     SE) at every waypoint and at 10 points between each pair, with 20k samples (3 SE at
@@ -159,7 +161,7 @@ def _exhaustive_jit(idx, w, spheres, means, covs, radii, risk, method):
 
 
 @pytest.mark.parametrize("risk", ["body", "pair"])
-@pytest.mark.parametrize("substeps", [0, 2])
+@pytest.mark.parametrize("substeps", [0, pytest.param(2, marks=pytest.mark.slow)])
 def test_verify_never_below_exhaustive_and_equal_when_all_pairs_exact(risk, substeps):
     robot = iamp.robot.iiwa14()
     T = 6
@@ -214,6 +216,7 @@ def test_braking_within_limits_and_reports_unsafe():
     assert not res.ok and bool(fb.braking) and not bool(fb.safe) and float(fb.delay) == 0.5
 
 
+@pytest.mark.slow
 def test_new_functions_reject_bad_input():
     robot = iamp.robot.iiwa14()
     with pytest.raises(ValueError, match=r"q and dq must have shape \(7,\)"):

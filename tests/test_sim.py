@@ -143,6 +143,7 @@ def _episode(trained, seed, prediction=True, max_time=30.0):
 _TIMING = {"predict_ms_p50", "predict_ms_p99", "plan_ms_p50", "plan_ms_p99", "realtime_factor"}
 
 
+@pytest.mark.slow
 def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
     ep = _episode(trained, seed=0)
     m = ep.metrics

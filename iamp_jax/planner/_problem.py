@@ -59,7 +59,7 @@ class CostWeights:
 
 _TUNED = (
     "learning_rate", "milestone_std", "limit_fraction", "human_log_margin", "static_margin",
-    "self_margin",
+    "self_margin", "stop_tol",
 )  # fmt: skip
 
 
@@ -78,6 +78,7 @@ class PlannerTuning:
     human_log_margin: jax.Array
     static_margin: jax.Array
     self_margin: jax.Array
+    stop_tol: jax.Array
 
     @classmethod
     def create(cls, config: PlannerConfig | None = None, **overrides) -> PlannerTuning:
@@ -131,7 +132,7 @@ class PlannerConfig:
     ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran."""
     stop_tol: float = 0.02
     """Relative decrease of the cheapest start's cost over a block that counts as
-    converged (``stop_every``)."""
+    converged (``stop_every``; traced in ``PlannerTuning``)."""
     window: tuple[int, int] | None = None
     """Waypoints [a, b) covered by the dynamic (human) cost; None: all of them."""
     milestone_std: float = 0.6

@@ -178,7 +178,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
         state = program.run(state, B, limit=config.n_iters)
         costs = jax.vmap(program.cost)(program.xs(state.z, state.anchor), state.active)
         now = jnp.min(costs)
-        settled = prev - now <= config.stop_tol * jnp.abs(now)
+        settled = prev - now <= tuning.stop_tol * jnp.abs(now)
         last = state.iteration >= config.n_iters
         out = jax.lax.cond(settled | last, lambda: program.finish(state), lambda: out)
         done = (settled | last) & jnp.any(out[2].feasible)
