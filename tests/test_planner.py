@@ -381,6 +381,15 @@ def test_seeds_leave_with_the_start_velocity(problem):
     assert np.max(np.abs(vT)) < 0.3 * scale
 
 
+def test_tuning_rejects_bad_values():
+    with pytest.raises(ValueError, match="unknown tuning fields"):
+        PlannerTuning.create(CFG, n_iters=3)
+    with pytest.raises(ValueError, match="must be finite"):
+        PlannerTuning.create(CFG, learning_rate=float("nan"))
+    with pytest.raises(ValueError, match="stop_tol must be >= 0"):
+        PlannerTuning.create(CFG, stop_tol=-0.1)
+
+
 @pytest.mark.slow
 def test_tuning_sweeps_without_recompiling(problem):
     """The float hyperparameters are traced (PlannerTuning): a sweep over the learning rate
@@ -397,10 +406,6 @@ def test_tuning_sweeps_without_recompiling(problem):
         outs.append(fn(problem, config=CFG, tuning=t))
     assert fn._cache_size() == n  # no recompilation
     assert not np.allclose(np.asarray(outs[0].trajectory), np.asarray(outs[1].trajectory))
-    with pytest.raises(ValueError, match="unknown tuning fields"):
-        PlannerTuning.create(CFG, n_iters=3)
-    with pytest.raises(ValueError, match="must be finite"):
-        PlannerTuning.create(CFG, learning_rate=float("nan"))
 
 
 @pytest.mark.slow

@@ -91,6 +91,9 @@ class PlannerTuning:
         for k, v in vals.items():
             if not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(v)):
                 raise ValueError(f"tuning {k} must be finite, got {v}.")
+        tol = vals["stop_tol"]
+        if not isinstance(tol, jax.core.Tracer) and not np.all(np.asarray(tol) >= 0):
+            raise ValueError(f"tuning stop_tol must be >= 0 (as PlannerConfig's), got {tol}.")
         return cls(**{k: jnp.asarray(v, jnp.float32) for k, v in vals.items()})
 
 
