@@ -144,11 +144,17 @@ class _Program:
         (z, adam, active, i), _ = jax.lax.scan(one, carry, None, length=n_iters)
         return PlannerState(z=z, anchor=x0, adam=adam, active=active, iteration=i)
 
-    def finish(self, state: PlannerState):
-        """Trajectories (K, T, dof), final costs (K,) and the ``verify`` checks of each."""
+    def costs(self, state: PlannerState):
+        """(K,) each start's cost at its current waypoints, at the pairs its optimisation
+        last selected (``state.active``)."""
+        return jax.vmap(self.cost)(self.xs(state.z, state.anchor), state.active)
+
+    def finish(self, state: PlannerState, costs=None):
+        """Trajectories (K, T, dof), final costs (K,) (``costs``, computed when not given)
+        and the ``verify`` checks of each."""
         x = self.xs(state.z, state.anchor)
         trajs = jax.vmap(self.full)(x)
-        costs = jax.vmap(self.cost)(x, jax.vmap(self.select)(x))
+        costs = self.costs(state) if costs is None else costs
         checks = jax.vmap(lambda q: verify(q, self.prob, self.config))(trajs)
         return trajs, costs, checks
 
@@ -176,11 +182,11 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     def body(carry):  # one block; the loop compiles each piece once
         state, out, prev, _ = carry
         state = program.run(state, B, limit=config.n_iters)
-        costs = jax.vmap(program.cost)(program.xs(state.z, state.anchor), state.active)
+        costs = program.costs(state)  # serve both the test and the result
         now = jnp.min(costs)
         settled = prev - now <= tuning.stop_tol * jnp.abs(now)
         last = state.iteration >= config.n_iters
-        out = jax.lax.cond(settled | last, lambda: program.finish(state), lambda: out)
+        out = jax.lax.cond(settled | last, lambda: program.finish(state, costs), lambda: out)
         done = (settled | last) & jnp.any(out[2].feasible)
         return state, out, now, done
 
