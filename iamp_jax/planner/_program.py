@@ -110,10 +110,16 @@ class _Program:
         cos = 0.5 * (1 + jnp.cos(jnp.pi * jnp.minimum(i, n) / n))
         return lr * ((1 - c.lr_decay) * cos + c.lr_decay)
 
-    def init(self, x0) -> PlannerState:
+    def init(self, x0, select: bool = True) -> PlannerState:
+        """The state before iteration 0. Iteration 0 selects the active pairs anyway
+        (``reselect_every``), so ``select=False`` leaves them zero, for a program that
+        runs at least one iteration before anything reads them."""
         z0 = jnp.zeros_like(x0) if self.config.covariant else x0
+        pick = jax.vmap(self.select)
+        active = pick(x0) if select else jax.tree_util.tree_map(
+            jnp.zeros_like, jax.eval_shape(pick, x0))  # fmt: skip
         return PlannerState(
-            z=z0, anchor=x0, adam=self.opt.init(z0), active=jax.vmap(self.select)(x0),
+            z=z0, anchor=x0, adam=self.opt.init(z0), active=active,
             iteration=jnp.zeros((), jnp.int32),
         )  # fmt: skip
 
@@ -172,7 +178,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     program = _Program(prob, factors, tuning, config)
     B = config.stop_every
     if not B or B >= config.n_iters:
-        state = program.run(program.init(x0), config.n_iters)
+        state = program.run(program.init(x0, select=config.n_iters == 0), config.n_iters)
         return (*program.finish(state), state.iteration[None])
 
     def more(carry):
@@ -190,7 +196,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
         done = (settled | last) & jnp.any(out[2].feasible)
         return state, out, now, done
 
-    state = program.init(x0)
+    state = program.init(x0, select=False)  # n_iters > stop_every >= 1 here
     # placeholders until the first check, derived from x0 so that under ``shard_map``
     # they vary over the starts' axis as the loop's outputs do
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
