@@ -435,6 +435,18 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     np.testing.assert_allclose(
         np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
     )
+    np.testing.assert_allclose(np.asarray(once.costs), np.asarray(whole.costs), rtol=1e-4)
+    # with early stopping, the block's own cost evaluation is the result's: the same
+    # trajectories and costs as stepping that many iterations by hand
+    early_cfg = dataclasses.replace(cfg, stop_every=10, stop_tol=0.05)
+    early = iamp.plan(problem, config=early_cfg)
+    n = int(early.iterations)
+    assert 0 < n < cfg.n_iters
+    by_hand = result(step(state, problem, config=early_cfg, n_iters=n), problem, config=early_cfg)
+    np.testing.assert_allclose(
+        np.asarray(by_hand.trajectory), np.asarray(early.trajectory), atol=1e-5
+    )
+    np.testing.assert_allclose(np.asarray(by_hand.costs), np.asarray(early.costs), rtol=1e-4)
 
 
 @pytest.mark.slow
