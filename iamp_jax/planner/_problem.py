@@ -432,7 +432,8 @@ class PlanResult:
     cost: jax.Array
     """() total cost of the chosen start."""
     costs: jax.Array
-    """(n_starts,) final cost per start."""
+    """(n_starts,) final cost per start, its human terms at the pairs its optimisation
+    last selected (``PlannerConfig.reselect_every``)."""
     feasible: jax.Array
     """(n_starts,) bool per start."""
     best: jax.Array
