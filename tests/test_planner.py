@@ -452,10 +452,15 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
 @pytest.mark.slow
 def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, result):
     assert int(result.iterations) == CFG.n_iters  # off by default: every iteration runs
-    cfg = dataclasses.replace(CFG, stop_every=10, stop_tol=0.05)
+    cfg = dataclasses.replace(CFG, stop_every=10, stop_tol=0.05, check_first_block=False)
     early = iamp.plan(problem, config=cfg)
     assert early.status_name == "ok"
     assert 20 <= int(early.iterations) < CFG.n_iters  # at least two blocks, then converged
+    # checked after the first block too: it stops there when a start is already feasible
+    first_cfg = dataclasses.replace(cfg, check_first_block=True)
+    first = iamp.plan(problem, config=first_cfg)
+    assert first.status_name == "ok" and float(first.max_bound) <= 1 - 0.95
+    assert int(first.iterations) == 10  # one block (the crossing problem's is feasible)
     assert float(early.max_bound) <= 1 - 0.95 and float(early.clearance) >= 0
     # stop_tol 0 never counts as converged unless the cost stopped moving at all (traced:
     # the same program)
@@ -471,3 +476,5 @@ def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, res
         PlannerConfig(n_iters=60, stop_every=-1)
     with pytest.raises(ValueError, match="stop_tol"):
         PlannerConfig(stop_tol=-1.0)
+    with pytest.raises(ValueError, match="check_first_block"):
+        PlannerConfig(check_first_block=1)

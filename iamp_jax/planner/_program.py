@@ -172,9 +172,10 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop`` (a
     last, partial block when ``n_iters`` is not a multiple).
     After each block the starts' costs (one evaluation each, at the pairs already
-    selected) tell whether the cheapest has stopped falling; only then, or after the last
-    block, are the starts verified (``lax.cond``), and the loop ends once one is
-    feasible. A check of every start costs several iterations, so it runs about once."""
+    selected) tell whether the cheapest has stopped falling; only then, after the first
+    block (``check_first_block``) or after the last, are the starts verified
+    (``lax.cond``), and the loop ends once one is feasible. A check of every start costs
+    several iterations, so it runs once or twice."""
     program = _Program(prob, factors, tuning, config)
     B = config.stop_every
     if not B or B >= config.n_iters:
@@ -202,6 +203,8 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
     fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
     out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state))
-    carry = (state, out, zero + jnp.inf, zero != 0)
+    # the first block's previous cost: -inf counts it as settled (``check_first_block``)
+    first = -jnp.inf if config.check_first_block else jnp.inf
+    carry = (state, out, zero + first, zero != 0)
     state, out, _, _ = jax.lax.while_loop(more, body, carry)
     return (*out, state.iteration[None])
