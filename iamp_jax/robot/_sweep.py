@@ -88,35 +88,39 @@ def lever_arms(robot) -> jnp.ndarray:
     dtype = robot.local.dtype
     t_norm = jnp.linalg.norm(robot.local[:, :3, 3], axis=-1)  # (L,)
     a_norm = jnp.linalg.norm(robot.anchor, axis=-1)  # (L,)
-    prismatic = robot.prismatic
     travel = jnp.max(jnp.abs(robot.q_limits), axis=1)  # (dof,) largest prismatic offset
-    extra = [
-        jnp.zeros((), dtype)
-        if j < 0
-        else (travel[j].astype(dtype) if prismatic[j] else 2.0 * a_norm[i])
-        for i, j in enumerate(robot.joint_of)
-    ]
-    step = t_norm + jnp.stack(extra)  # (L,) bound on ||p_k - p_parent(k)||
     c_norm = jnp.linalg.norm(robot.sphere_local, axis=-1)  # (S,)
+    if robot.dof == 0 or robot.n_spheres == 0:
+        return jnp.zeros((robot.n_spheres, robot.dof), dtype)
+    revolute, prismatic, path, drive = _lever_structure(robot)
+    # step_k = ||t_k|| + (2 ||anchor_k|| for a revolute joint, its travel for a prismatic one)
+    is_pri = np.array([j >= 0 and bool(robot.prismatic[j]) for j in robot.joint_of])
+    travel_l = travel[np.maximum(np.asarray(robot.joint_of), 0)].astype(dtype)
+    extra = jnp.where(is_pri, travel_l, 2.0 * a_norm) * (np.asarray(robot.joint_of) >= 0)
+    step = t_norm + extra  # (L,) bound on ||p_k - p_parent(k)||
+    total = c_norm[:, None] + a_norm[drive][None, :] + jnp.einsum("sjl,l->sj", path, step)
+    return jnp.where(revolute, total, 0.0).astype(dtype) + prismatic.astype(dtype)
+
+
+def _lever_structure(robot):
+    """Static 0/1 structure of ``lever_arms``: ``revolute`` / ``prismatic`` (S, dof), which
+    joints move which spheres; ``path`` (S, dof, L), the links strictly below joint j's link
+    on the way up from sphere s's link; ``drive`` (dof,), the link each joint drives."""
     drive = _driven_link(robot)
-    cols = []
-    for j in range(robot.dof):
-        rows = []
-        for s, link in enumerate(robot.sphere_link):
-            up = _ancestors(robot, link)
+    S, n, L = robot.n_spheres, robot.dof, len(robot.parents)
+    revolute, prismatic = np.zeros((S, n), bool), np.zeros((S, n), bool)
+    path = np.zeros((S, n, L), np.float32)
+    for s, link in enumerate(robot.sphere_link):
+        up = _ancestors(robot, int(link))
+        for j in range(n):
             if drive[j] not in up:
-                rows.append(jnp.zeros((), dtype))
                 continue
-            if prismatic[j]:
-                rows.append(jnp.ones((), dtype))
+            if robot.prismatic[j]:
+                prismatic[s, j] = True
                 continue
-            path = up[: up.index(drive[j])]  # links below i on the way to the sphere's link
-            total = c_norm[s] + a_norm[drive[j]]
-            for k in path:
-                total = total + step[k]
-            rows.append(total)
-        cols.append(jnp.stack(rows) if rows else jnp.zeros((0,), dtype))
-    return jnp.stack(cols, axis=1) if cols else jnp.zeros((robot.n_spheres, 0), dtype)
+            revolute[s, j] = True
+            path[s, j, up[: up.index(drive[j])]] = 1.0
+    return revolute, prismatic, path, np.asarray(drive, np.int64)
 
 
 def joint_axes(robot, frames):
