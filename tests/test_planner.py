@@ -436,8 +436,9 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
         np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
     )
     np.testing.assert_allclose(np.asarray(once.costs), np.asarray(whole.costs), rtol=1e-4)
-    # with early stopping, the block's own cost evaluation is the result's: the same
-    # trajectories and costs as stepping that many iterations by hand
+    # with early stopping, the value of the iteration that ends the loop is the result's
+    # cost: the same trajectories and costs as stepping that many iterations by hand (n
+    # is a multiple of reselect_every here, so both re-select the pairs at the end)
     early_cfg = dataclasses.replace(cfg, stop_every=10, stop_tol=0.05)
     early = iamp.plan(problem, config=early_cfg)
     n = int(early.iterations)

@@ -442,8 +442,9 @@ class PlanResult:
     cost: jax.Array
     """() total cost of the chosen start."""
     costs: jax.Array
-    """(n_starts,) final cost per start, its human terms at the pairs its optimisation
-    last selected (``PlannerConfig.reselect_every``)."""
+    """(n_starts,) final cost per start, its human terms at the pairs the next iteration
+    would use (re-selected there when ``PlannerConfig.reselect_every`` says so): the value
+    of the ``value_and_grad`` that ended the optimisation."""
     feasible: jax.Array
     """(n_starts,) bool per start."""
     best: jax.Array

@@ -123,37 +123,39 @@ class _Program:
             iteration=jnp.zeros((), jnp.int32),
         )  # fmt: skip
 
-    def run(self, state: PlannerState, n_iters: int, limit: int | None = None) -> PlannerState:
-        """``n_iters`` more iterations (static); with ``limit``, those from iteration
-        ``limit`` on leave the state unchanged (the last, partial block of early stopping)."""
-        cfg, x0 = self.config, state.anchor
+    def due(self, state: PlannerState) -> PairData:
+        """The pairs iteration ``state.iteration`` uses: re-selected at ``state``'s waypoints
+        every ``reselect_every`` iterations, else ``state.active``."""
+        return jax.lax.cond(
+            state.iteration % self.config.reselect_every == 0,
+            lambda: jax.vmap(self.select)(self.xs(state.z, state.anchor)),
+            lambda: state.active,
+        )  # fmt: skip
 
-        def one(carry, _):
-            z, adam, active, i = carry
-            active = jax.lax.cond(
-                i % cfg.reselect_every == 0, lambda: jax.vmap(self.select)(self.xs(z, x0)),
-                lambda: active,
-            )  # fmt: skip
-            _, g = self.grad(z, x0, active)
-            upd, new_adam = self.opt.update(jnp.nan_to_num(g), adam, z)
-            new_z = z - self.rate(i) * upd
-            if not cfg.covariant:
-                new_z = jnp.clip(new_z, self.lo, self.hi)
-            if limit is None:
-                return (new_z, new_adam, active, i + 1), None
-            go = i < limit
-            keep = lambda new, old: jnp.where(go, new, old)  # noqa: E731
-            z, adam = keep(new_z, z), jax.tree_util.tree_map(keep, new_adam, adam)
-            return (z, adam, active, i + go.astype(i.dtype)), None
+    def update(self, state: PlannerState, g, active: PairData) -> PlannerState:
+        """One Adam step along the gradient g (K, T-2, dof) of the cost at ``active``."""
+        z, i = state.z, state.iteration
+        upd, adam = self.opt.update(jnp.nan_to_num(g), state.adam, z)
+        z = z - self.rate(i) * upd
+        if not self.config.covariant:
+            z = jnp.clip(z, self.lo, self.hi)
+        return PlannerState(z=z, anchor=state.anchor, adam=adam, active=active, iteration=i + 1)
 
-        carry = (state.z, state.adam, state.active, state.iteration)
-        (z, adam, active, i), _ = jax.lax.scan(one, carry, None, length=n_iters)
-        return PlannerState(z=z, anchor=x0, adam=adam, active=active, iteration=i)
+    def run(self, state: PlannerState, n_iters: int) -> PlannerState:
+        """``n_iters`` more iterations (static)."""
+
+        def one(state, _):
+            active = self.due(state)
+            _, g = self.grad(state.z, state.anchor, active)
+            return self.update(state, g, active), None
+
+        return jax.lax.scan(one, state, None, length=n_iters)[0]
 
     def costs(self, state: PlannerState):
-        """(K,) each start's cost at its current waypoints, at the pairs its optimisation
-        last selected (``state.active``)."""
-        return jax.vmap(self.cost)(self.xs(state.z, state.anchor), state.active)
+        """(K,) each start's cost at its current waypoints, at the pairs iteration
+        ``state.iteration`` would use (``due``): the value of that iteration's
+        ``value_and_grad``."""
+        return jax.vmap(self.cost)(self.xs(state.z, state.anchor), self.due(state))
 
     def finish(self, state: PlannerState, costs=None):
         """Trajectories (K, T, dof), final costs (K,) (``costs``, computed when not given)
@@ -169,42 +171,44 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     """Optimise the starts x0 (K, T-2, dof); return trajectories (K, T, dof), final costs
     (K,), the ``verify`` checks of each and the iterations run (1,).
 
-    With ``config.stop_every`` the iterations run in blocks under a ``lax.while_loop`` (a
-    last, partial block when ``n_iters`` is not a multiple).
-    After each block the starts' costs (one evaluation each, at the pairs already
-    selected) tell whether the cheapest has stopped falling; only then, after the first
-    block (``check_first_block``) or after the last, are the starts verified
-    (``lax.cond``), and the loop ends once one is feasible. A check of every start costs
-    several iterations, so it runs once or twice."""
+    One ``lax.while_loop`` over iterations. Each iteration's ``value_and_grad`` gives the
+    starts' costs at the current waypoints, so the convergence test and the result need
+    no cost evaluation of their own. With ``config.stop_every`` = B, at the end of each
+    block of B iterations the test asks whether the cheapest start's cost has stopped
+    falling; only then, after the first block (``check_first_block``) or after the last
+    iteration, are the starts verified (``lax.cond``), and the loop ends once one is
+    feasible. A check of every start costs several iterations, so it runs once or twice.
+    The iteration that ends the loop does not apply its step."""
     program = _Program(prob, factors, tuning, config)
-    B = config.stop_every
-    if not B or B >= config.n_iters:
-        state = program.run(program.init(x0, select=config.n_iters == 0), config.n_iters)
-        return (*program.finish(state), state.iteration[None])
-
-    def more(carry):
-        state, _, _, done = carry
-        return ~done & (state.iteration < config.n_iters)
-
-    def body(carry):  # one block; the loop compiles each piece once
-        state, out, prev, _ = carry
-        state = program.run(state, B, limit=config.n_iters)
-        costs = program.costs(state)  # serve both the test and the result
-        now = jnp.min(costs)
-        settled = prev - now <= tuning.stop_tol * jnp.abs(now)
-        last = state.iteration >= config.n_iters
-        out = jax.lax.cond(settled | last, lambda: program.finish(state, costs), lambda: out)
-        done = (settled | last) & jnp.any(out[2].feasible)
-        return state, out, now, done
-
-    state = program.init(x0, select=False)  # n_iters > stop_every >= 1 here
-    # placeholders until the first check, derived from x0 so that under ``shard_map``
-    # they vary over the starts' axis as the loop's outputs do
+    B, N = config.stop_every, config.n_iters
+    early = bool(B) and B < N
+    # the loop's carry is derived from x0, so that under ``shard_map`` every part of it
+    # varies over the starts' axis as the loop's outputs do
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
+    vary = lambda a: a + zero.astype(a.dtype)  # noqa: E731
+    state = jax.tree_util.tree_map(vary, program.init(x0, select=False))  # iteration 0 selects
+    # placeholders until the first check
     fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
-    out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state))
+    out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state, zero + x0[:, 0, 0]))
     # the first block's previous cost: -inf counts it as settled (``check_first_block``)
     first = -jnp.inf if config.check_first_block else jnp.inf
+
+    def body(carry):
+        state, out, prev, _ = carry
+        i = state.iteration
+        active = program.due(state)
+        costs, g = program.grad(state.z, state.anchor, active)
+        now = jnp.min(costs)
+        block_end = ((i > 0) & (i % B == 0)) if early else jnp.zeros((), bool)
+        settled = block_end & (prev - now <= tuning.stop_tol * jnp.abs(now))
+        last = i >= N
+        out = jax.lax.cond(settled | last, lambda: program.finish(state, costs), lambda: out)
+        done = last | (settled & jnp.any(out[2].feasible))
+        stepped = program.update(state, g, active)
+        keep = lambda old, new: jnp.where(done, old, new)  # noqa: E731
+        state = jax.tree_util.tree_map(keep, state, stepped)
+        return state, out, jnp.where(block_end, now, prev), done
+
     carry = (state, out, zero + first, zero != 0)
-    state, out, _, _ = jax.lax.while_loop(more, body, carry)
+    state, out, _, _ = jax.lax.while_loop(lambda c: ~c[3], body, carry)
     return (*out, state.iteration[None])
