@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
@@ -41,6 +42,36 @@ def test_prediction_shapes_probabilities_and_dropouts(sequential):
     np.testing.assert_allclose(float(out.next_action_proba.sum()), 1.0, rtol=1e-5)
     assert np.all(np.isfinite(out.mean)) and np.all(np.asarray(out.var) > 0)
     assert out.dt == pytest.approx(1 / 15)
+
+
+def test_available_actions_condition_the_mixture_without_recompiling(sequential):
+    pred, test = sequential
+    x = test[0].truth[20:30]
+    full = pred.predict(x, [0, 0, 0, 0])
+    events = []
+
+    def listener(name, *_a, **_k):
+        events.append(name)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        masks = ([True, True, False, False], [False, False, True, True], [False] * 3 + [True])
+        parts = [pred.predict(x, [0, 0, 0, 0], available=np.array(m)) for m in masks]
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert "/jax/core/compile/backend_compile_duration" not in events  # the mask is traced
+    table = np.asarray(pred.next_tables_[pred._serve([0, 0, 0, 0])[0]])
+    for m, part in zip(masks, parts):
+        p = np.asarray(full.action_proba) * np.array(m)
+        np.testing.assert_allclose(part.action_proba, p / p.sum(), rtol=1e-4, atol=1e-7)
+        assert np.all(np.asarray(part.action_proba)[~np.array(m)] == 0)
+        nxt = np.asarray(part.action_proba) @ table  # eq. 1 follows the conditioned weights
+        np.testing.assert_allclose(part.next_action_proba, nxt, rtol=1e-4, atol=1e-7)
+        np.testing.assert_array_equal(part.mean, full.mean)  # the motion models are untouched
+    with pytest.raises(ValueError, match="available marks no action"):
+        pred.predict(x, [0, 0, 0, 0], available=np.zeros(4, bool))
+    with pytest.raises(ValueError, match=r"\(4,\) bool mask"):
+        pred.predict(x, [0, 0, 0, 0], available=[1, 0, 0, 0])
 
 
 def test_unseen_progress_state_falls_back(sequential):

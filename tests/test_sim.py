@@ -198,6 +198,8 @@ def test_loop_config_errors():
         sim.LoopConfig(objects="somewhere")
     with pytest.raises(ValueError, match="physics_dt"):
         sim.LoopConfig(physics_dt=1.0)
+    with pytest.raises(ValueError, match="rest_m"):
+        sim.LoopConfig(rest_m=0.0)
 
 
 def test_format_table_prints_ours_beside_the_paper():
@@ -210,3 +212,22 @@ def test_format_table_prints_ours_beside_the_paper():
     )  # fmt: skip
     text = sim.format_table([row])
     assert "1x4" in text and "2.96 / 1.08" in text and "52.0" in text
+
+
+def test_task_aware_availability_and_rest():
+    """An action can be under way from its delivery until the person has taken it; the
+    person is at rest when no joint moved more than rest_m between the window's thirds,
+    whatever the sensor's jitter."""
+    from iamp_jax.sim._loop import _at_rest, _available
+
+    ids = (0, 1, 2, 3)
+    assert _available(ids, set(), [0, 0, 0, 0]).tolist() == [False] * 4
+    assert _available(ids, {0, 2}, [0, 0, 0, 0]).tolist() == [True, False, True, False]
+    assert _available(ids, {0, 2}, [1, 0, 0, 0]).tolist() == [False, False, True, False]
+    rng = np.random.default_rng(0)
+    still = np.zeros((10, 10, 3)) + rng.normal(0, 0.011, (10, 10, 3))  # 11 mm hand jitter
+    assert _at_rest(still, 0.08)
+    reach = still.copy()
+    reach[:, 4, 0] += np.linspace(0.0, 0.3, 10)  # one hand reaches 30 cm
+    assert not _at_rest(reach, 0.08)
+    assert sim.LoopConfig().task_aware and not sim.LoopConfig(task_aware=False).task_aware

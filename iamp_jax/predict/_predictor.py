@@ -203,11 +203,11 @@ def _constants(model: _StateModel):
 
 
 def _online(
-    model: _StateModel, consts, cal: _Calibration, positions, valid, objects, next_table, *,
-    fps, hands, cfg, A, vel_frames,
+    model: _StateModel, consts, cal: _Calibration, positions, valid, objects, next_table,
+    available, *, fps, hands, cfg, A, vel_frames,
 ):  # fmt: skip
     """The jitted online path for one progress state (eqs. 1-4 and the variance model);
-    ``consts`` is ``_constants(model)``."""
+    ``consts`` is ``_constants(model)``; ``available`` (A,) bool, at least one True."""
     norms, pseudo_sq = consts
     F, pos = window_features(positions, valid, fps, objects, hands, cfg)  # (n_p, D)
     n_p, J = pos.shape[:2]
@@ -222,6 +222,11 @@ def _online(
     n_unseen = A - jnp.sum(seen)
     w_unseen = jnp.where(n_unseen > 0, cal.unseen_weight, 0.0)
     proba = jnp.where(seen, proba * (1 - w_unseen), w_unseen / jnp.maximum(n_unseen, 1))
+    # conditioned on the current action being available (even split if none had weight)
+    kept = jnp.where(available, proba, 0.0)
+    total = jnp.sum(kept)
+    even = available / jnp.maximum(jnp.sum(available), 1)
+    proba = jnp.where(total > 0, kept / jnp.where(total > 0, total, 1.0), even)
     x = F.reshape(1, -1) if model.spgp.kernel == "se" else F[None]
     mean_d, var_d = jax.vmap(lambda p, q: spgp_predict(p, x, noise=True, pseudo_sq=q))(
         model.spgp, pseudo_sq
@@ -467,7 +472,9 @@ class IntentionPredictor:
         best = min(self.models_, key=lambda k: (np.abs(np.asarray(k) - p).sum(), k))
         return best, "nearest-progress"
 
-    def predict(self, positions, progress, valid=None, objects=None) -> HumanPrediction:
+    def predict(
+        self, positions, progress, valid=None, objects=None, available=None
+    ) -> HumanPrediction:
         """Predict from the last n_p tracked frames.
 
         Args:
@@ -476,6 +483,12 @@ class IntentionPredictor:
           valid: optional (n_p, J) bool tracking mask (default: finite positions).
           objects: optional (O, 3) current object positions, m (default: the training
             layout); objects move when the robot delivers them. Traced: no recompile.
+          available: optional (A,) bool, the actions that can be under way now (in the
+            table task: the objects the robot has delivered and the person has not
+            finished taking). The current-action probabilities are conditioned on it
+            (eq. 3 times the indicator, renormalised; an even split if the IVM gave the
+            available actions no weight), and ``next_action_proba`` follows them. Default:
+            every action. Traced: no recompile.
 
         Returns:
           HumanPrediction with per-action means and variances over the next n_f frames.
@@ -502,12 +515,27 @@ class IntentionPredictor:
         progress = np.asarray(progress)
         if progress.shape != (A,):
             raise ValueError(f"progress must have shape ({A},), got {progress.shape}.")
+        if available is None:
+            avail = np.ones(A, bool)
+        else:
+            avail = np.asarray(available)
+            if avail.shape != (A,) or avail.dtype != bool:
+                raise ValueError(
+                    f"available must be a ({A},) bool mask of the actions that can be under "
+                    f"way, got {avail.dtype} {avail.shape}."
+                )
+            if not avail.any():
+                raise ValueError(
+                    "available marks no action: the person cannot be doing any of them "
+                    "(they are waiting); predict with available=None, or hold the current "
+                    "pose as the closed loop does (sim.LoopConfig.task_aware)."
+                )
         key, source = self._serve(progress)
         compiled = self._compiled.get(key)
         if compiled is None:
             fn = jax.jit(
-                lambda m, k, c, x, v, o, t: _online(
-                    m, k, c, x, v, o, t, fps=self.fps_, hands=self.skeleton_.hands,
+                lambda m, k, c, x, v, o, t, a: _online(
+                    m, k, c, x, v, o, t, a, fps=self.fps_, hands=self.skeleton_.hands,
                     cfg=cfg.features, A=A, vel_frames=self.velocity_frames_,
                 )
             )  # fmt: skip
@@ -526,7 +554,7 @@ class IntentionPredictor:
                     f"training layout), got {obj.shape}."
                 )
         proba, nxt, mean, var, anchor, age = fn(
-            self.models_[key], consts, cal, pos, valid, obj, self.next_tables_[key]
+            self.models_[key], consts, cal, pos, valid, obj, self.next_tables_[key], avail
         )
         return HumanPrediction(
             proba,

@@ -135,6 +135,18 @@ class LoopConfig:
     plus the iiwa's braking time (about 0.2 s) and a margin, s."""
     hold_sigma: float = 0.03
     """Standard deviation of the held current pose (no-prediction arm, fallback), m."""
+    task_aware: bool = True
+    """The prediction arm uses what the robot knows of the task (paper VII: "the human
+    waits till the robot delivers the object"): an action ``Take_i`` can be under way
+    only from the robot's delivery of object ``i`` until the person has finished taking
+    it, so the predictor is conditioned on those actions (``predict(available=)``).
+    With none of them and the person at rest (``_at_rest``), the person is waiting: the
+    current pose is held with ``hold_sigma``, the no-prediction arm's obstacle. False:
+    the predictor's plain mixture at every step."""
+    rest_m: float = 0.08
+    """The person is at rest when no tracked joint's mean position over the first
+    third of the window is farther than this from its mean over the last third, m (a
+    reach moves the hand 20-60 cm in that time, the sensor's jitter about 1 cm)."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
     min_move_s: float = 1.0
@@ -150,6 +162,8 @@ class LoopConfig:
             raise ValueError("need 0 < physics_dt <= step_s.")
         if not 0 < self.delta < 1:
             raise ValueError(f"delta must lie in (0, 1), got {self.delta}.")
+        if self.rest_m <= 0:
+            raise ValueError(f"rest_m must be positive, got {self.rest_m}.")
         if self.objects not in ("layout", "current"):
             raise ValueError(f"objects must be 'layout' or 'current', got {self.objects!r}.")
 
@@ -410,7 +424,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person,
                     k_sensed, objects_layout if cfg.objects == "layout" else
                     np.asarray(object_positions(t), np.float32), spheres, times - t_obs,
-                    ja, jb, u, radii,
+                    ja, jb, u, radii, delivered,
                 )  # fmt: skip
                 pred_ms.append(ms)
                 warm = track(times) if phase["planned"] else None
@@ -579,7 +593,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
 
 def _human(
     predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects, spheres,
-    rel_times, ja, jb, u, radii,
+    rel_times, ja, jb, u, radii, delivered,
 ):  # fmt: skip
     """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record."""
     t0 = time.perf_counter()
@@ -601,8 +615,13 @@ def _human(
         hs = _held(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
         return hs, 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
-    pred = predictor.predict(obs, progress, valid=valid, objects=objects)
-    if cfg.prediction:
+    available = _available(person.ids, delivered, progress) if cfg.task_aware else None
+    waiting = available is not None and not available.any() and _at_rest(filled, cfg.rest_m)
+    use = available if available is not None and available.any() else None
+    pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
+    if cfg.prediction and waiting:  # nothing the person could take: they wait
+        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
+    elif cfg.prediction:
         hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
     else:
         hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
@@ -614,7 +633,7 @@ def _human(
     mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
     cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
     record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
-                  hold=filled[-1])  # fmt: skip
+                  hold=filled[-1], waiting=bool(waiting))  # fmt: skip
     return hs, ms, record
 
 
@@ -676,6 +695,20 @@ def _score_hand(person, rec, n_f):
     score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
     return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
                 mhd_hold=score(hold))  # fmt: skip
+
+
+def _available(ids, delivered, progress) -> np.ndarray:
+    """(A,) bool: the actions ``Take_i`` that can be under way, those whose object the
+    robot has delivered and the person has not finished taking (progress count 0)."""
+    return np.array([a in delivered and progress[i] == 0 for i, a in enumerate(ids)])
+
+
+def _at_rest(window, rest_m: float) -> bool:
+    """True when no joint of the (n, J, 3) window moved more than ``rest_m`` (m) between
+    the means of its first and last thirds (the means average the sensor's jitter)."""
+    w = np.asarray(window, np.float64)
+    k = max(1, len(w) // 3)
+    return bool(np.max(np.linalg.norm(w[-k:].mean(0) - w[:k].mean(0), axis=-1)) <= rest_m)
 
 
 def _held(pose, sigma, ja, jb, u, radii, T):
