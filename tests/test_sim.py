@@ -198,8 +198,8 @@ def test_loop_config_errors():
         sim.LoopConfig(objects="somewhere")
     with pytest.raises(ValueError, match="physics_dt"):
         sim.LoopConfig(physics_dt=1.0)
-    with pytest.raises(ValueError, match="rest_m"):
-        sim.LoopConfig(rest_m=0.0)
+    with pytest.raises(ValueError, match="rest_m and rest_s"):
+        sim.LoopConfig(rest_s=0.0)
 
 
 def test_format_table_prints_ours_beside_the_paper():
@@ -216,18 +216,23 @@ def test_format_table_prints_ours_beside_the_paper():
 
 def test_task_aware_availability_and_rest():
     """An action can be under way from its delivery until the person has taken it; the
-    person is at rest when no joint moved more than rest_m between the window's thirds,
-    whatever the sensor's jitter."""
+    person is at rest when every joint stays near its mean, whatever the sensor's jitter,
+    and not while they reach or wave (even at the turn of a wave)."""
     from iamp_jax.sim._loop import _at_rest, _available
 
     ids = (0, 1, 2, 3)
     assert _available(ids, set(), [0, 0, 0, 0]).tolist() == [False] * 4
     assert _available(ids, {0, 2}, [0, 0, 0, 0]).tolist() == [True, False, True, False]
     assert _available(ids, {0, 2}, [1, 0, 0, 0]).tolist() == [False, False, True, False]
-    rng = np.random.default_rng(0)
-    still = np.zeros((10, 10, 3)) + rng.normal(0, 0.011, (10, 10, 3))  # 11 mm hand jitter
-    assert _at_rest(still, 0.08)
+    cfg = sim.LoopConfig()
+    n = int(round(cfg.rest_s * 15))  # the window at the sensor's 15 Hz
+    for seed in range(20):
+        still = np.random.default_rng(seed).normal(0, 0.011, (n, 10, 3))  # 11 mm jitter
+        assert _at_rest(still, cfg.rest_m)
     reach = still.copy()
-    reach[:, 4, 0] += np.linspace(0.0, 0.3, 10)  # one hand reaches 30 cm
-    assert not _at_rest(reach, 0.08)
+    reach[:, 4, 0] += np.linspace(0.0, 0.3, n)  # one hand reaches 30 cm
+    assert not _at_rest(reach, cfg.rest_m)
+    wave = still.copy()  # a 0.5 Hz, +-15 cm sweep, the window centred on its turn
+    wave[:, 4, 1] += 0.15 * np.cos(2 * np.pi * 0.5 * (np.arange(n) - (n - 1) / 2) / 15)
+    assert not _at_rest(wave, cfg.rest_m)
     assert sim.LoopConfig().task_aware and not sim.LoopConfig(task_aware=False).task_aware

@@ -143,10 +143,12 @@ class LoopConfig:
     With none of them and the person at rest (``_at_rest``), the person is waiting: the
     current pose is held with ``hold_sigma``, the no-prediction arm's obstacle. False:
     the predictor's plain mixture at every step."""
-    rest_m: float = 0.08
-    """The person is at rest when no tracked joint's mean position over the first
-    third of the window is farther than this from its mean over the last third, m (a
-    reach moves the hand 20-60 cm in that time, the sensor's jitter about 1 cm)."""
+    rest_m: float = 0.045
+    rest_s: float = 1.0
+    """The person is at rest when every tracked joint, smoothed over 3 frames, stayed
+    within ``rest_m`` (m) of its mean over the last ``rest_s`` (s). In 1 s a reach moves
+    the hand 20-60 cm, and the waving person's 0.5 Hz, +-15 cm sweep at least 6 cm from
+    its mean, even at its turn; the smoothed sensor jitter stays under 3 cm."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
     min_move_s: float = 1.0
@@ -162,8 +164,10 @@ class LoopConfig:
             raise ValueError("need 0 < physics_dt <= step_s.")
         if not 0 < self.delta < 1:
             raise ValueError(f"delta must lie in (0, 1), got {self.delta}.")
-        if self.rest_m <= 0:
-            raise ValueError(f"rest_m must be positive, got {self.rest_m}.")
+        if self.rest_m <= 0 or self.rest_s <= 0:
+            raise ValueError(
+                f"rest_m and rest_s must be positive, got {self.rest_m}, {self.rest_s}."
+            )
         if self.objects not in ("layout", "current"):
             raise ValueError(f"objects must be 'layout' or 'current', got {self.objects!r}.")
 
@@ -616,7 +620,11 @@ def _human(
         return hs, 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
     available = _available(person.ids, delivered, progress) if cfg.task_aware else None
-    waiting = available is not None and not available.any() and _at_rest(filled, cfg.rest_m)
+    waiting = False
+    if available is not None and not available.any():  # at rest over the last rest_s?
+        lo = max(0, k_obs - int(round(cfg.rest_s * fps)) + 1)
+        recent = _fill(np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1]))
+        waiting = _at_rest(filled if recent is None else recent, cfg.rest_m)
     use = available if available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
     if cfg.prediction and waiting:  # nothing the person could take: they wait
@@ -704,11 +712,12 @@ def _available(ids, delivered, progress) -> np.ndarray:
 
 
 def _at_rest(window, rest_m: float) -> bool:
-    """True when no joint of the (n, J, 3) window moved more than ``rest_m`` (m) between
-    the means of its first and last thirds (the means average the sensor's jitter)."""
+    """True when every joint of the (n, J, 3) window, after a 3-frame moving average (of
+    the sensor's jitter), stays within ``rest_m`` (m) of its mean over the window."""
     w = np.asarray(window, np.float64)
-    k = max(1, len(w) // 3)
-    return bool(np.max(np.linalg.norm(w[-k:].mean(0) - w[:k].mean(0), axis=-1)) <= rest_m)
+    if len(w) >= 3:
+        w = (w[:-2] + w[1:-1] + w[2:]) / 3
+    return bool(np.max(np.linalg.norm(w - w.mean(0), axis=-1)) <= rest_m)
 
 
 def _held(pose, sigma, ja, jb, u, radii, T):
