@@ -139,10 +139,16 @@ class LoopConfig:
     """The prediction arm uses what the robot knows of the task (paper VII: "the human
     waits till the robot delivers the object"): an action ``Take_i`` can be under way
     only from the robot's delivery of object ``i`` until the person has finished taking
-    it, so the predictor is conditioned on those actions (``predict(available=)``).
-    With none of them and the person at rest (``_at_rest``), the person is waiting: the
-    current pose is held with ``hold_sigma``, the no-prediction arm's obstacle. False:
-    the predictor's plain mixture at every step."""
+    it. With none of them and the person at rest (``rest_m``, ``rest_s``), the person is
+    waiting: the current pose is held with ``hold_sigma``, the no-prediction arm's
+    obstacle, instead of the predictor's mixture (which, from a resting window, predicts
+    a reach that cannot start yet). False: the predictor's mixture at every step."""
+    condition_on_task: bool = False
+    """With ``task_aware``, also condition the predictor's action weights on the actions
+    that can be under way (``predict(available=)``). Off by default: on 1x4 (seeds 0-5) it
+    gave eq. 12 7.0 against 6.7 without, and it narrowed the mixture of the waving person
+    of Table II (whom no training set contained) to the reach hypotheses, who then
+    touched the robot for 1.04 s over 2 episodes against 0.39 s."""
     rest_m: float = 0.045
     rest_s: float = 1.0
     """The person is at rest when every tracked joint, smoothed over 3 frames, stayed
@@ -625,7 +631,7 @@ def _human(
         lo = max(0, k_obs - int(round(cfg.rest_s * fps)) + 1)
         recent = _fill(np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1]))
         waiting = _at_rest(filled if recent is None else recent, cfg.rest_m)
-    use = available if available is not None and available.any() else None
+    use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
     if cfg.prediction and waiting:  # nothing the person could take: they wait
         hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
