@@ -148,7 +148,7 @@ class LoopConfig:
     that can be under way (``predict(available=)``). Off by default: on 1x4 (seeds 0-5) it
     gave eq. 12 7.0 against 6.7 without, and it narrowed the mixture of the waving person
     of Table II (whom no training set contained) to the reach hypotheses, who then
-    touched the robot for 1.04 s over 2 episodes against 0.39 s."""
+    touched the robot for 2.08 s over 2 episodes against 0.39 s."""
     rest_m: float = 0.045
     rest_s: float = 1.0
     """The person is at rest when every tracked joint, smoothed over 3 frames, stayed
