@@ -607,9 +607,7 @@ def _human(
 ):  # fmt: skip
     """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record."""
     t0 = time.perf_counter()
-    lo = max(0, k_obs - n_p + 1)
-    obs = np.asarray(obs_buf[lo : k_obs + 1])
-    valid = np.asarray(valid_buf[lo : k_obs + 1])
+    obs, valid = _recent(obs_buf, valid_buf, k_obs, n_p)
     if len(obs) < n_p:  # pad the start of the episode with its first frame
         pad = n_p - len(obs)
         obs = np.concatenate([np.repeat(obs[:1], pad, 0), obs])
@@ -628,8 +626,7 @@ def _human(
     available = _available(person.ids, delivered, progress) if cfg.task_aware else None
     waiting = False
     if available is not None and not available.any():  # at rest over the last rest_s?
-        lo = max(0, k_obs - int(round(cfg.rest_s * fps)) + 1)
-        recent = _fill(np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1]))
+        recent = _fill(*_recent(obs_buf, valid_buf, k_obs, int(round(cfg.rest_s * fps))))
         waiting = _at_rest(filled if recent is None else recent, cfg.rest_m)
     use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
@@ -709,6 +706,13 @@ def _score_hand(person, rec, n_f):
     score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
     return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
                 mhd_hold=score(hold))  # fmt: skip
+
+
+def _recent(obs_buf, valid_buf, k_obs, n):
+    """The last ``n`` sensed frames up to frame ``k_obs`` (fewer at the episode's start):
+    positions (m, J, 3) and tracking mask (m, J)."""
+    lo = max(0, k_obs - n + 1)
+    return np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1])
 
 
 def _available(ids, delivered, progress) -> np.ndarray:
