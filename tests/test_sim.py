@@ -165,6 +165,11 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert ep.metrics["compiles"] == 0
     assert ep.metrics["plan_steps"] > 5
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
+    planned = [s for s in ep.steps if s["status"] is not None]
+    assert planned and all(s["duration"] > 0 for s in planned)
+    # an escape (the least risky plan) happens only where braking was needed
+    assert all(s["braking"] for s in planned if s["escape"])
+    assert sum(s["escape"] for s in planned) == ep.metrics["escapes"]
 
 
 def test_closed_loop_with_position_control(trained):

@@ -190,7 +190,10 @@ class Episode:
     """(N, dof) executed joint angles."""
     steps: list = field(default_factory=list)
     """Per replanning step: time, status, bound, planning and prediction ms, hand
-    prediction (mean and sd of the moving hand over the horizon) and the truth."""
+    prediction (mean and sd of the moving hand over the horizon) and the truth; for a
+    step that planned, ``braking`` (no plan was ok), ``escape`` (braking broke the bound
+    too, so the least risky plan ran instead), ``kept`` (the committed motion or the
+    straight line still passed) and ``duration`` (the planned move's remaining time, s)."""
     fetches: list = field(default_factory=list)
     """Per robot fetch: progress state before, object id, delay, progress state after."""
     contact_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -452,6 +455,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 traj[0] = q1
                 kept = None
                 why = None
+                escape = False
                 if not res.ok:
                     chk = _verify(res.trajectory, prob, pcfg)
                     why = dict(limits=bool(chk.limits_ok), bound=float(chk.max_bound),
@@ -489,7 +493,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 step.update(
                     status=int(res.status), bound=float(res.max_bound), plan_ms=plan_ms[-1],
                     predict_ms=ms, hand=hand, braking=not res.ok and kept is None,
-                    kept=kept is not None,
+                    kept=kept is not None, escape=escape, duration=float(end - t_next),
                     why=why,
                 )  # fmt: skip
         steps.append(step)
