@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -128,9 +129,9 @@ def trained():
     return dict(pred=pred, table=table, ws=ws, sc=sc, scene=sim.build_scene(ws))
 
 
-def _episode(trained, seed, prediction=True, max_time=30.0):
+def _episode(trained, seed, prediction=True, max_time=30.0, **loop):
     sc, ws = trained["sc"], trained["ws"]
-    cfg = sim.LoopConfig(delta=sc.delta, prediction=prediction, max_time_s=max_time)
+    cfg = sim.LoopConfig(delta=sc.delta, prediction=prediction, max_time_s=max_time, **loop)
     subject = synthetic.draw_subject(ws.task, seed=10_000 + seed)
     order = sc.task_order
     choose = sim.policy_chooser(trained["table"])
@@ -158,10 +159,12 @@ def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
         if k not in _TIMING:
             assert again.metrics[k] == v or (np.isnan(v) and np.isnan(again.metrics[k])), k
     np.testing.assert_array_equal(ep.q, again.q)
+    # clear_m = 0: an object is there for the person from the moment the gripper lets go
+    assert ep.deliveries and all(d["delivered_s"] == d["released_s"] for d in ep.deliveries)
 
 
 def test_closed_loop_without_prediction_uses_the_current_pose(trained):
-    ep = _episode(trained, seed=1, prediction=False, max_time=12.0)
+    ep = _episode(trained, seed=1, prediction=False, max_time=12.0, clear_m=0.15)
     assert ep.metrics["compiles"] == 0
     assert ep.metrics["plan_steps"] > 5
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
@@ -170,6 +173,19 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     # an escape (the least risky plan) happens only where braking was needed
     assert all(s["braking"] for s in planned if s["escape"])
     assert sum(s["escape"] for s in planned) == ep.metrics["escapes"]
+    # the person takes an object only once the gripper has let go and moved clear_m away
+    taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
+    assert taken, ep.deliveries
+    robot = trained["ws"].robot
+
+    def flange(t):
+        q = [np.interp(t, ep.times, ep.q[:, j]) for j in range(ep.q.shape[1])]
+        return np.asarray(robot.flange(jnp.asarray(q, jnp.float32)))[:3, 3]
+
+    for d in taken:
+        assert d["released_s"] < d["delivered_s"] < d["grasped_s"]
+        moved = np.linalg.norm(flange(d["delivered_s"]) - flange(d["released_s"]))
+        assert 0.14 <= moved <= 0.2, moved
 
 
 def test_closed_loop_with_position_control(trained):
@@ -201,6 +217,8 @@ def test_loop_config_errors():
         sim.LoopConfig(delta=1.5)
     with pytest.raises(ValueError, match="objects"):
         sim.LoopConfig(objects="somewhere")
+    with pytest.raises(ValueError, match="clear_m"):
+        sim.LoopConfig(clear_m=-0.1)
     with pytest.raises(ValueError, match="physics_dt"):
         sim.LoopConfig(physics_dt=1.0)
     with pytest.raises(ValueError, match="rest_m and rest_s"):

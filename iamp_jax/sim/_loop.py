@@ -155,6 +155,15 @@ class LoopConfig:
     within ``rest_m`` (m) of its mean over the last ``rest_s`` (s). In 1 s a reach moves
     the hand 20-60 cm, and the waving person's 0.5 Hz, +-15 cm sweep at least 6 cm from
     its mean, even at its turn; the smoothed sensor jitter stays under 3 cm."""
+    clear_m: float = 0.0
+    """An object counts as delivered, for the person and for the task-aware prediction,
+    once the gripper has released it and moved this far from where it let go, m. 0 (the
+    default, as the tables were measured): at the release, so that the person may reach
+    for it under the gripper while it still dwells there. With 0.15 (a person who waits
+    for the gripper to leave) the prediction arm's escapes after a release vanished on
+    1x4, but its eq. 12 did not fall (seeds 0-2: 8.50 / 6.56 / 9.87 against 5.47 / 7.15
+    / 10.57): the person's reaches then overlap the robot's next delivery, and the plans
+    detour around them."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
     min_move_s: float = 1.0
@@ -170,6 +179,8 @@ class LoopConfig:
             raise ValueError("need 0 < physics_dt <= step_s.")
         if not 0 < self.delta < 1:
             raise ValueError(f"delta must lie in (0, 1), got {self.delta}.")
+        if self.clear_m < 0:
+            raise ValueError(f"clear_m must be >= 0, got {self.clear_m}.")
         if self.rest_m <= 0 or self.rest_s <= 0:
             raise ValueError(
                 f"rest_m and rest_s must be positive, got {self.rest_m}, {self.rest_s}."
@@ -196,6 +207,10 @@ class Episode:
     straight line still passed) and ``duration`` (the planned move's remaining time, s)."""
     fetches: list = field(default_factory=list)
     """Per robot fetch: progress state before, object id, delay, progress state after."""
+    deliveries: list = field(default_factory=list)
+    """Per delivered object: ``obj``, ``released_s`` (the gripper lets go),
+    ``delivered_s`` (it has moved ``clear_m`` away; missing if it never did) and
+    ``grasped_s`` (the person's hand closes on it; None if they never took it)."""
     contact_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Physics times with at least one robot-human contact."""
     min_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -324,7 +339,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     robot = ws.robot
     track = Track(ws.q_home, 0.0)
     obs_buf, valid_buf = [], []
-    delivered: set[int] = set()
+    released: dict[int, np.ndarray] = {}  # object id -> flange position at its release
+    delivered: set[int] = set()  # released, and the gripper has moved clear_m away
+    handover: dict[int, dict] = {}
     fetched: list[int] = []
     attached = None
     events: list[tuple[float, str, int]] = []
@@ -361,7 +378,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 pos[i] = bin_pos[a]
             elif a in held:
                 pos[i] = held[a]
-            elif a in delivered:
+            elif a in released:
                 pos[i] = ws.targets[i]
         return pos
 
@@ -510,7 +527,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     attached = ev[2]
                 elif ev[1] == "release":
                     attached = None
-                    delivered.add(ev[2])
+                    released[ev[2]] = flanges[n]
+                    handover[ev[2]] = dict(obj=int(ev[2]), released_s=float(tau))
+            for a, at in released.items():
+                if a not in delivered and np.linalg.norm(flanges[n] - at) >= cfg.clear_m - 1e-9:
+                    delivered.add(a)
+                    handover[a]["delivered_s"] = float(tau)
             person.advance(tau, delivered, robot_delivering=delivering)
             while (k_sensed + 1) / fps <= tau + 1e-9:
                 k_sensed += 1
@@ -600,7 +622,10 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     )
     last = (person.n_frames - 2) / fps
     human = np.stack([person.pose(min(x, last)) for x in sample_t])
-    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches, human=human)
+    for rec in handover.values():
+        rec["grasped_s"] = person.grasp_time(rec["obj"])
+    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches, human=human,
+                 deliveries=list(handover.values()))  # fmt: skip
     ep.contact_times, ep.min_distance = contact_t, dist_t
     return ep
 

@@ -226,6 +226,12 @@ class SimulatedPerson:
             return None
         return max(ends) / self.fps
 
+    def grasp_time(self, obj: int) -> float | None:
+        """Time the hand closes on object ``obj``, s (None before that take is decided)."""
+        if obj not in self._carry:
+            return None
+        return self._carry[obj][0] / self.fps
+
     def held_objects(self, t: float) -> dict[int, np.ndarray]:
         """{object id: (3,) position} of objects in the hand at time t (carry phase), m."""
         out = {}
