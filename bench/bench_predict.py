@@ -14,7 +14,8 @@ by subject: constant velocity and holding still for the 1 s hand MHD (``mhd_vs_c
 the ratio to constant velocity; target <= 0.75), 1-NN DTW for the action
 (``action_acc_1nn_dtw``; target: accuracy >= max(0.70, 1-NN DTW + 0.10)). A second
 table fits 544 one-point reach demonstrations (the shape of real Kinect reaching data)
-and times the fit (target < 60 s). A third classifies real series from the sktime wheel
+and times the fit (target < 60 s). A calibration table evaluates the predicted regions
+on 8 held-out subjects, one by one. A fourth classifies real series from the sktime wheel
 (GunPoint, BasicMotions) from their first third, IVM beside 1-NN DTW.
 
 Run: python bench/bench_predict.py [--quick] [--json FILE]
@@ -197,6 +198,39 @@ def synthetic_first_third(n_subjects: int = 20, n_folds: int = 5, seed: int = 1,
                 now_weights=" ".join(f"{w:g}" for w in weights))  # fmt: skip
 
 
+def calibration_across_subjects(arr: str, n_train: int = 4, n_test: int = 8):
+    """HDR coverage of the predicted mixture on many held-out subjects, one by one.
+
+    The main table tests on two subjects, too few to judge a 99 % region: its coverage
+    moves by several points from one subject to the next. Here the model trains on the
+    first ``n_train`` subjects (the main table's training subjects) and is evaluated on
+    ``n_test`` new ones (the first two are the main table's test subjects); the row gives
+    the coverage over all their windows and the range over the subjects at 99 %.
+    """
+    db = synthetic.table_task(seed=0, arrangement=arr, n_subjects=n_train + n_test,
+                              demos_per_subject=4)  # fmt: skip
+    held = list(db.subjects[n_train:])
+    train, _ = db.split_by_subject(held)
+    pred = IntentionPredictor().fit(train, PredictorConfig(progress=False, max_windows=300))
+    levels = (0.5, 0.9, 0.95, 0.99)
+    per = {}
+    for s in held:
+        _, test = db.split_by_subject([s])
+        res = evaluate(pred, test, step=2, levels=levels)
+        per[s] = (res["windows"], res["calibration"])
+    n = sum(w for w, _ in per.values())
+    row = dict(data=f"synthetic {arr}", train_subjects=n_train, test_subjects=n_test, windows=n)
+    for q in levels:
+        row[f"cov_{round(100 * q)}"] = sum(w * c[q] for w, c in per.values()) / n
+    at99 = {s: c[0.99] for s, (_, c) in per.items()}
+    row["cov_99_min"], row["cov_99_max"] = min(at99.values()), max(at99.values())
+    row["cov_99_first_two"] = sum(per[s][0] * per[s][1][0.99] for s in held[:2]) / sum(
+        per[s][0] for s in held[:2]
+    )
+    row["cov_99_by_subject"] = " ".join(f"{at99[s]:.3f}" for s in held)
+    return row
+
+
 def run(quick: bool = False, out: str | None = None):
     rows = []
     arrangements = ["1x4"] if quick else ["1x4", "2x2", "2x4"]
@@ -223,6 +257,11 @@ def run(quick: bool = False, out: str | None = None):
         _row("synthetic 2x4 reaches, one point", train, test, PredictorConfig(progress=False))[1]
     )
     report("predict", rows, out)
+    calib = [calibration_across_subjects(a, n_test=3 if quick else 8) for a in arrangements[:1]]
+    if not quick:
+        calib.append(calibration_across_subjects("2x4"))
+    report("predict_calibration", calib,
+           None if out is None else out.replace(".json", "_calibration.json"))  # fmt: skip
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
     if quick:
         real.append(synthetic_first_third(10, n_folds=1))
