@@ -257,9 +257,8 @@ def run(quick: bool = False, out: str | None = None):
         _row("synthetic 2x4 reaches, one point", train, test, PredictorConfig(progress=False))[1]
     )
     report("predict", rows, out)
-    calib = [calibration_across_subjects(a, n_test=3 if quick else 8) for a in arrangements[:1]]
-    if not quick:
-        calib.append(calibration_across_subjects("2x4"))
+    calib = [calibration_across_subjects("1x4", n_test=3 if quick else 8)]
+    calib += [] if quick else [calibration_across_subjects("2x4")]
     report("predict_calibration", calib,
            None if out is None else out.replace(".json", "_calibration.json"))  # fmt: skip
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
