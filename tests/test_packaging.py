@@ -107,18 +107,15 @@ def test_cli_version_and_help():
     assert "demo" in out.stdout and "bench" in out.stdout
 
 
-@pytest.mark.slow
-def test_reproduce_quick_row_runs(tmp_path, capsys):
-    import json
-
+def test_reproduce_rejects_unknown_rows(capsys):
+    """The rows themselves run end to end in CI (``iamp reproduce table1 --quick`` and
+    ``table2 --quick``, checked by ``.ci/check_reproduce.py``)."""
     from iamp_jax.cli import main
 
-    out = tmp_path / "rows.json"
-    assert main(["reproduce", "table1", "--quick", "--rows", "1x4", "--json", str(out)]) == 0
-    rows = json.loads(out.read_text())
-    assert [r["name"] for r in rows] == ["1x4"]
-    assert "2.96 / 1.08" in capsys.readouterr().out
-    assert main(["reproduce", "table1", "--rows", "3x3"]) == 2
+    assert main(["reproduce", "table1", "--rows", "1x4", "3x3"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown rows ['3x3']" in err and "'2x4'" in err
+    assert main(["reproduce", "table2", "--quick", "--rows", "1x4"]) == 2  # a Table I row
 
 
 def test_train_command_saves_a_predictor(tmp_path, capsys):

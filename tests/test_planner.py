@@ -411,23 +411,28 @@ def test_tuning_sweeps_without_recompiling(problem):
 @pytest.mark.slow
 def test_interleaving_api_equals_plan_and_resumes(problem):
     """init / step / result (PlannerState) give plan's result, and the optimisation can be
-    split into pieces (a control loop spends the time it has, then resumes)."""
+    split into pieces (a control loop spends the time it has, then resumes). One step
+    program (10 iterations a call) serves every split, so the test compiles 5 programs."""
     from iamp_jax import planner
 
     cfg = dataclasses.replace(CFG, shard_starts=False, covariant=True, learning_rate=0.2)
     init = jax.jit(planner.init, static_argnames="config")
     step = jax.jit(planner.step, static_argnames=("config", "n_iters"))
     result = jax.jit(planner.result, static_argnames="config")
+
+    def stepped(n):  # n iterations from init, in calls of 10
+        s = state
+        for _ in range(n // 10):
+            s = step(s, problem, config=cfg, n_iters=10)
+        return s
+
     whole = iamp.plan(problem, config=cfg)
     state = init(problem, config=cfg)
     assert isinstance(state, planner.PlannerState) and int(state.iteration) == 0
-    once = result(step(state, problem, config=cfg, n_iters=cfg.n_iters), problem, config=cfg)
-    np.testing.assert_allclose(np.asarray(once.trajectory), np.asarray(whole.trajectory), atol=1e-5)
-    assert once.status_name == whole.status_name == "ok"
-    part = step(state, problem, config=cfg, n_iters=20)
+    part = stepped(20)
     assert int(part.iteration) == 20
-    part = step(part, problem, config=cfg, n_iters=cfg.n_iters - 20)
-    resumed = result(part, problem, config=cfg)
+    resumed = result(stepped(cfg.n_iters), problem, config=cfg)
+    assert resumed.status_name == whole.status_name == "ok"
     with pytest.raises(ValueError, match="n_iters must be a non-negative int"):
         planner.step(state, problem, config=cfg, n_iters=-1)
     with pytest.raises(ValueError, match="make the state with init"):
@@ -435,15 +440,16 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     np.testing.assert_allclose(
         np.asarray(resumed.trajectory), np.asarray(whole.trajectory), atol=1e-5
     )
-    np.testing.assert_allclose(np.asarray(once.costs), np.asarray(whole.costs), rtol=1e-4)
+    np.testing.assert_allclose(np.asarray(resumed.costs), np.asarray(whole.costs), rtol=1e-4)
     # with early stopping, the value of the iteration that ends the loop is the result's
     # cost: the same trajectories and costs as stepping that many iterations by hand (n
-    # is a multiple of reselect_every here, so both re-select the pairs at the end)
+    # is a multiple of reselect_every here, so both re-select the pairs at the end; step
+    # and result do not read stop_every, so cfg's programs serve)
     early_cfg = dataclasses.replace(cfg, stop_every=10, stop_tol=0.05)
     early = iamp.plan(problem, config=early_cfg)
     n = int(early.iterations)
-    assert 0 < n < cfg.n_iters
-    by_hand = result(step(state, problem, config=early_cfg, n_iters=n), problem, config=early_cfg)
+    assert 0 < n < cfg.n_iters and n % 10 == 0
+    by_hand = result(stepped(n), problem, config=cfg)
     np.testing.assert_allclose(
         np.asarray(by_hand.trajectory), np.asarray(early.trajectory), atol=1e-5
     )

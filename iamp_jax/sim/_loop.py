@@ -678,11 +678,12 @@ def _human(
 
 
 def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float:
-    """Compile everything a step runs (both arms), so that no step compiles.
+    """Compile everything a step of ``config``'s arm runs, so that no step compiles.
 
     Runs the predictor's online path for every progress state, the planner, its fallback,
-    ``verify`` and the straight line for both kinds of human obstacle (the prediction's
-    mixture and the held pose), and the flange positions. Returns the seconds it took.
+    ``verify`` and the straight line for the human obstacles the arm plans against (the
+    held pose; with ``config.prediction`` also the prediction's mixture), and the flange
+    positions. Returns the seconds it took.
     """
     t0 = time.perf_counter()
     spheres = spheres or _spheres_fn(KINECT_UPPER_10)
@@ -696,11 +697,12 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
     A = len(ws.task.ids)
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
-    held = _held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))
-    mixed = spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor)
+    obstacles = [_held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
+    if config.prediction:
+        obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
     constant_velocity(obs[None].astype(np.float32), n_f, fps)
     q = np.asarray(ws.q_home)
-    for hs in (held, mixed):
+    for hs in obstacles:
         prob = planner.PlanningProblem.create(
             ws.robot, q, ws.q_pick[0], times=rel - dt, boxes=ws.boxes, human=hs,
             delta=config.delta, warm=np.repeat(q[None], len(rel), 0),

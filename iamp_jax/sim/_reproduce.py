@@ -163,12 +163,20 @@ def policy_chooser(table):
     return choose
 
 
-def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=None) -> dict:
-    """Train and run one row; returns per-arm lists of episode metrics and timings."""
+def run_scenario(
+    sc: Scenario, config: ReproduceConfig | None = None, progress=None, trained=None
+) -> dict:
+    """Train and run one row; returns per-arm lists of episode metrics and timings.
+
+    ``trained``: ``(predictor, database, train_s)`` from an earlier row of the same
+    arrangement and order (``train_predictor`` does not depend on delta, robot or
+    behaviour), used instead of training again; the result returns it as ``trained``."""
     config = config or ReproduceConfig()
-    t0 = time.perf_counter()
-    pred, db = train_predictor(sc, config)
-    train_s = time.perf_counter() - t0
+    if trained is None:
+        t0 = time.perf_counter()
+        pred, db = train_predictor(sc, config)
+        trained = (pred, db, time.perf_counter() - t0)
+    pred, db, train_s = trained
     table, model, next_proba = train_policy(sc, db, config)
     ws = workspace(sc.task, sc.robot)
     scene = build_scene(ws, mode=config.execution) if config.contacts else None
@@ -192,7 +200,8 @@ def run_scenario(sc: Scenario, config: ReproduceConfig | None = None, progress=N
                     table.update(f["state"], f["action"], r, f["after"])
             if progress is not None:
                 progress.update()
-    return dict(scenario=sc, arms=arms, train_s=train_s, fit_report=pred.fit_report_)
+    return dict(scenario=sc, arms=arms, train_s=train_s, fit_report=pred.fit_report_,
+                trained=trained)  # fmt: skip
 
 
 def summarize(runs: list[dict]) -> dict:
@@ -220,16 +229,22 @@ def table_row(sc: Scenario, arms: dict, **extra) -> dict:
 
 def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool = True) -> list:
     """Run every scenario; returns one JSON-ready dict per row (mean and std over seeds
-    of every metric, with and without prediction, and the paper's figures)."""
+    of every metric, with and without prediction, and the paper's figures).
+
+    Rows of the same arrangement and order (Table I's three confidence levels, Table
+    II's two rows) share one trained predictor; each row learns its own task policy.
+    ``train_s`` is the training time of the predictor the row used."""
     from tqdm.auto import tqdm
 
     config = config or ReproduceConfig()
     scenarios = list(scenarios)
     bar = tqdm(total=len(scenarios) * config.seeds * 2, desc="reproduce", unit="episode",
                disable=not progress)  # fmt: skip
-    rows = []
+    rows, trained = [], {}
     for sc in scenarios:
-        res = run_scenario(sc, config, progress=bar)
+        key = (sc.arrangement, str(sc.task_order))
+        res = run_scenario(sc, config, progress=bar, trained=trained.get(key))
+        trained[key] = res["trained"]
         rows.append(table_row(sc, res["arms"], seeds=config.seeds, train_s=res["train_s"]))
     bar.close()
     return rows
