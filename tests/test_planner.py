@@ -420,15 +420,16 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     step = jax.jit(planner.step, static_argnames=("config", "n_iters"))
     result = jax.jit(planner.result, static_argnames="config")
 
-    def stepped(n):  # n iterations from init, in calls of 10
+    whole = iamp.plan(problem, config=cfg)
+    state = init(problem, config=cfg)
+    assert isinstance(state, planner.PlannerState) and int(state.iteration) == 0
+
+    def stepped(n):  # n iterations from ``state``, in calls of 10
         s = state
         for _ in range(n // 10):
             s = step(s, problem, config=cfg, n_iters=10)
         return s
 
-    whole = iamp.plan(problem, config=cfg)
-    state = init(problem, config=cfg)
-    assert isinstance(state, planner.PlannerState) and int(state.iteration) == 0
     part = stepped(20)
     assert int(part.iteration) == 20
     resumed = result(stepped(cfg.n_iters), problem, config=cfg)
