@@ -388,6 +388,14 @@ def test_tuning_rejects_bad_values():
         PlannerTuning.create(CFG, learning_rate=float("nan"))
     with pytest.raises(ValueError, match="stop_tol must be >= 0"):
         PlannerTuning.create(CFG, stop_tol=-0.1)
+    for bad in (2.5, -1, True):
+        with pytest.raises(ValueError, match="tuning stop_every must be 0 .off. or a positive"):
+            PlannerTuning.create(CFG, stop_every=bad)
+    with pytest.raises(ValueError, match="tuning check_first_block must be True or False"):
+        PlannerTuning.create(CFG, check_first_block=1)
+    t = PlannerTuning.create(CFG, stop_every=np.int64(7), check_first_block=np.bool_(False))
+    assert t.stop_every.dtype == jnp.int32 and int(t.stop_every) == 7
+    assert t.check_first_block.dtype == jnp.bool_ and not bool(t.check_first_block)
 
 
 @pytest.mark.slow
@@ -459,27 +467,35 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
 
 @pytest.mark.slow
 def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, result):
+    """Early stopping's settings are traced (PlannerTuning): every variant below runs on
+    one compiled program."""
     assert int(result.iterations) == CFG.n_iters  # off by default: every iteration runs
     cfg = dataclasses.replace(CFG, stop_every=10, stop_tol=0.05, check_first_block=False)
-    early = iamp.plan(problem, config=cfg)
+
+    def run(**overrides):
+        return iamp.plan(problem, config=cfg, tuning=PlannerTuning.create(cfg, **overrides))
+
+    early = run()
+    n_programs = iamp.plan._cache_size()
     assert early.status_name == "ok"
     assert 20 <= int(early.iterations) < CFG.n_iters  # at least two blocks, then converged
     # checked after the first block too: it stops there when a start is already feasible
-    first_cfg = dataclasses.replace(cfg, check_first_block=True)
-    first = iamp.plan(problem, config=first_cfg)
+    first = run(check_first_block=True)
     assert first.status_name == "ok" and float(first.max_bound) <= 1 - 0.95
     assert int(first.iterations) == 10  # one block (the crossing problem's is feasible)
     assert float(early.max_bound) <= 1 - 0.95 and float(early.clearance) >= 0
-    # stop_tol 0 never counts as converged unless the cost stopped moving at all (traced:
-    # the same program)
-    never_tol = PlannerTuning.create(cfg, stop_tol=0.0)
-    never = iamp.plan(problem, config=cfg, tuning=never_tol)
+    # stop_tol 0 never counts as converged unless the cost stopped moving at all
+    never = run(stop_tol=0.0)
     assert int(never.iterations) >= int(early.iterations)
     # blocks that do not divide n_iters: the last one is partial, never past n_iters
-    odd_cfg = dataclasses.replace(cfg, stop_every=7)
-    odd = iamp.plan(problem, config=odd_cfg, tuning=PlannerTuning.create(odd_cfg, stop_tol=0.0))
+    odd = run(stop_every=7, stop_tol=0.0)
     assert odd.status_name == "ok"
     assert int(odd.iterations) == CFG.n_iters or int(odd.iterations) % 7 == 0
+    # stop_every 0 is off: the same iterations and plan as the static CFG (stop_every=0)
+    off = run(stop_every=0, stop_tol=CFG.stop_tol)
+    assert int(off.iterations) == CFG.n_iters
+    np.testing.assert_allclose(np.asarray(off.trajectory), np.asarray(result.trajectory), atol=1e-5)
+    assert iamp.plan._cache_size() == n_programs  # no recompilation
     with pytest.raises(ValueError, match="stop_every"):
         PlannerConfig(n_iters=60, stop_every=-1)
     with pytest.raises(ValueError, match="stop_tol"):

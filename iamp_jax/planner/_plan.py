@@ -118,7 +118,7 @@ def plan(
     Args:
       problem: the query (traced).
       config: shapes and optimiser settings (static).
-      tuning: the float hyperparameters as traced leaves (``PlannerTuning``; None: the
+      tuning: the hyperparameters traced as leaves (``PlannerTuning``; None: the
         config's values). A new tuning does not recompile.
 
     Returns:

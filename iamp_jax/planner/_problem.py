@@ -59,18 +59,20 @@ class CostWeights:
 
 _TUNED = (
     "learning_rate", "milestone_std", "limit_fraction", "human_log_margin", "static_margin",
-    "self_margin", "stop_tol",
+    "self_margin", "stop_tol", "stop_every", "check_first_block",
 )  # fmt: skip
+_TUNED_DTYPES = {"stop_every": jnp.int32, "check_first_block": jnp.bool_}  # others float32
 
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class PlannerTuning:
-    """The planner's float hyperparameters as traced leaves (optax's ``inject_hyperparams``
-    pattern): ``plan(problem, config, tuning=t)`` with a new ``t`` runs the same compiled
-    program, so a sweep compiles once. Each field means what the ``PlannerConfig`` field
-    of the same name documents; ``plan`` without ``tuning`` uses the config's values.
-    Build one with ``PlannerTuning.create(config, **overrides)`` (float32 leaves)."""
+    """The planner's hyperparameters that need no new program, as traced leaves (optax's
+    ``inject_hyperparams`` pattern): ``plan(problem, config, tuning=t)`` with a new ``t``
+    runs the same compiled program, so a sweep compiles once. Each field means what the
+    ``PlannerConfig`` field of the same name documents; ``plan`` without ``tuning`` uses
+    the config's values. Build one with ``PlannerTuning.create(config, **overrides)``
+    (float32 leaves; ``stop_every`` int32, ``check_first_block`` bool)."""
 
     learning_rate: jax.Array
     milestone_std: jax.Array
@@ -79,6 +81,8 @@ class PlannerTuning:
     static_margin: jax.Array
     self_margin: jax.Array
     stop_tol: jax.Array
+    stop_every: jax.Array
+    check_first_block: jax.Array
 
     @classmethod
     def create(cls, config: PlannerConfig | None = None, **overrides) -> PlannerTuning:
@@ -88,13 +92,28 @@ class PlannerTuning:
         if unknown:
             raise ValueError(f"unknown tuning fields {sorted(unknown)}; choose from {_TUNED}.")
         vals = {k: overrides.get(k, getattr(config, k)) for k in _TUNED}
-        for k, v in vals.items():
-            if not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(v)):
+        concrete = {k: v for k, v in vals.items() if not isinstance(v, jax.core.Tracer)}
+        for k, v in concrete.items():
+            if not np.all(np.isfinite(np.asarray(v, float))):
                 raise ValueError(f"tuning {k} must be finite, got {v}.")
-        tol = vals["stop_tol"]
-        if not isinstance(tol, jax.core.Tracer) and not np.all(np.asarray(tol) >= 0):
-            raise ValueError(f"tuning stop_tol must be >= 0 (as PlannerConfig's), got {tol}.")
-        return cls(**{k: jnp.asarray(v, jnp.float32) for k, v in vals.items()})
+        checks = {
+            "stop_tol": (lambda v: np.all(np.asarray(v) >= 0), ">= 0"),
+            "stop_every": (_is_int_at_least_0, "0 (off) or a positive int"),
+            "check_first_block": (lambda v: np.asarray(v).dtype == bool, "True or False"),
+        }
+        for k, (ok, what) in checks.items():
+            if k in concrete and not ok(concrete[k]):
+                raise ValueError(
+                    f"tuning {k} must be {what} (as PlannerConfig's), got {vals[k]!r}."
+                )
+        return cls(
+            **{k: jnp.asarray(v, _TUNED_DTYPES.get(k, jnp.float32)) for k, v in vals.items()}
+        )
+
+
+def _is_int_at_least_0(v) -> bool:
+    a = np.asarray(v)
+    return a.dtype != bool and np.issubdtype(a.dtype, np.integer) and bool(np.all(a >= 0))
 
 
 @dataclass(frozen=True)
@@ -132,13 +151,15 @@ class PlannerConfig:
     block in which the cheapest start's cost fell by less than ``stop_tol`` (relative),
     and after the first block (``check_first_block``), every start is verified, and the
     optimisation stops if one is feasible; otherwise it goes on.
-    ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran."""
+    ``n_iters`` is the most it runs; ``PlanResult.iterations`` says how many ran. Traced
+    in ``PlannerTuning``: a new value does not recompile."""
     check_first_block: bool = True
     """With ``stop_every``, also verify the starts after the first block, whose cost has
     no earlier value to settle against, and stop there if one is feasible. On the 21
     problems of ``bench/bench_plan_suite.py`` 20 stopped after 5 iterations instead of
     10, just as successful and smoother (eq. 12: 0.17 against 0.20). False: the first
-    check waits for the cost to settle."""
+    check waits for the cost to settle. Traced in ``PlannerTuning``, as ``stop_every``
+    is."""
     stop_tol: float = 0.02
     """Relative decrease of the cheapest start's cost over a block that counts as
     converged (``stop_every``; traced in ``PlannerTuning``)."""

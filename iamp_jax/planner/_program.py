@@ -173,15 +173,18 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
 
     One ``lax.while_loop`` over iterations. Each iteration's ``value_and_grad`` gives the
     starts' costs at the current waypoints, so the convergence test and the result need
-    no cost evaluation of their own. With ``config.stop_every`` = B, at the end of each
+    no cost evaluation of their own. With ``tuning.stop_every`` = B, at the end of each
     block of B iterations the test asks whether the cheapest start's cost has stopped
     falling; only then, after the first block (``check_first_block``) or after the last
     iteration, are the starts verified (``lax.cond``), and the loop ends once one is
     feasible. A check of every start costs several iterations, so it runs once or twice.
     The iteration that ends the loop does not apply its step."""
     program = _Program(prob, factors, tuning, config)
-    B, N = config.stop_every, config.n_iters
-    early = bool(B) and B < N
+    # the block length and the first-block rule are traced (``PlannerTuning``): B = 0, or
+    # B >= N, never checks before the last iteration
+    B, N = tuning.stop_every, config.n_iters
+    early = (B > 0) & (B < N)
+    B = jnp.maximum(B, 1)
     # the loop's carry is derived from x0, so that under ``shard_map`` every part of it
     # varies over the starts' axis as the loop's outputs do
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
@@ -191,7 +194,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
     out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state, zero + x0[:, 0, 0]))
     # the first block's previous cost: -inf counts it as settled (``check_first_block``)
-    first = -jnp.inf if config.check_first_block else jnp.inf
+    first = jnp.where(tuning.check_first_block, -jnp.inf, jnp.inf)
 
     def body(carry):
         state, out, prev, _ = carry
@@ -199,7 +202,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
         active = program.due(state)
         costs, g = program.grad(state.z, state.anchor, active)
         now = jnp.min(costs)
-        block_end = ((i > 0) & (i % B == 0)) if early else jnp.zeros((), bool)
+        block_end = early & (i > 0) & (i % B == 0)
         settled = block_end & (prev - now <= tuning.stop_tol * jnp.abs(now))
         last = i >= N
         out = jax.lax.cond(settled | last, lambda: program.finish(state, costs), lambda: out)
