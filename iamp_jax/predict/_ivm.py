@@ -44,6 +44,7 @@ negative eigenvalues clipped, with a warning.
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -217,12 +218,17 @@ def _systems(K, idx, mask, alpha, Y, r, lam):
 
 
 @jax.jit
-def _newton(K, idx, mask, alpha, Y, r, lam):
-    """One block-diagonal Newton step of the coefficients; returns (alpha, H)."""
-    KNS, KSS, _, A, b, _, _ = _systems(K, idx, mask, alpha, Y, r, lam)
-    new = jax.vmap(lambda a, v: jax.scipy.linalg.solve(a, v, assume_a="pos"))(A, b).T
-    quad = jnp.sum(new * (KSS @ new))
-    return new, _objective(KNS @ new, Y, r, lam, quad)
+def _newton(K, idx, mask, alpha, Y, r, lam, steps=1):
+    """``steps`` (traced) block-diagonal Newton steps of the coefficients; returns
+    (alpha, H)."""
+
+    def step(_, carry):
+        KNS, KSS, _, A, b, _, _ = _systems(K, idx, mask, carry[0], Y, r, lam)
+        new = jax.vmap(lambda a, v: jax.scipy.linalg.solve(a, v, assume_a="pos"))(A, b).T
+        quad = jnp.sum(new * (KSS @ new))
+        return new, _objective(KNS @ new, Y, r, lam, quad)
+
+    return jax.lax.fori_loop(0, steps, step, (alpha, jnp.zeros((), alpha.dtype)))
 
 
 @jax.jit
@@ -237,33 +243,38 @@ def _score_candidates(K, idx, mask, alpha, Y, r, lam, cand_ok, A_inv):
     """H after one Newton step on S + {l}, for every training point l (inf if not allowed).
 
     All candidates at once: per class, the bordered system's Schur complement for every
-    column l of K, with batched products (C-1, M, N) and (C-1, N, N). ``A_inv`` is the
+    column l of K, with batched products (C-1, N, M) and (C-1, N, N). ``A_inv`` is the
     inverse of ``_system_matrices`` at the same arguments.
+
+    Layout: class-major, candidates before slots, and every sum over the classes unrolled
+    over (N, N) planes. XLA:CPU reduces over a minor axis fast but over a leading or
+    middle one slowly (a sum over the leading axis of (7, 400, 400) took 15 ms, against
+    3.6 ms over the minor one), so each reduction here runs over the minor axis or is a
+    product: 16 against 38-48 ms for 400 rows and 8 classes, the same scores to 2e-6.
     """
     KNS, KSS, W, A, b, z, n = _systems(K, idx, mask, alpha, Y, r, lam)
     kS = K[idx] * mask[:, None]  # (M, N): K(x_s, x_l)
-    U = jnp.einsum("nm,nc,nl->cml", KNS, W, K) / n + lam * kS[None]  # (C-1, M, N)
-    d = jnp.einsum("nc,nl->cl", W, K * K) / n + lam * jnp.diagonal(K)[None]  # (C-1, N)
-    e = jnp.einsum("nl,nc->cl", K, z) / n  # (C-1, N)
+    U = jnp.einsum("nm,nc,nl->clm", KNS, W, K) / n + lam * kS.T[None]  # (C-1, N, M)
+    d = W.T @ (K * K) / n + lam * jnp.diagonal(K)[None]  # (C-1, N)
+    e = z.T @ K / n  # (C-1, N)
     Mb = jnp.einsum("cmk,ck->cm", A_inv, b)  # (C-1, M)
-    MU = A_inv @ U  # (C-1, M, N)
-    s = jnp.maximum(d - jnp.sum(U * MU, axis=1), 1e-12)
-    beta = (e - jnp.einsum("cml,cm->cl", U, Mb)) / s  # (C-1, N)
-    a_new = Mb[:, :, None] - MU * beta[:, None, :]  # (C-1, M, N)
-    quad = (
-        jnp.sum(a_new * jnp.einsum("mk,ckl->cml", KSS, a_new), axis=(0, 1))
-        + 2 * jnp.sum(beta * jnp.einsum("ml,cml->cl", kS, a_new), axis=0)
-        + jnp.sum(beta * beta, axis=0) * jnp.diagonal(K)
-    )  # (N,)
-    Mc = a_new.shape[1]
-    a_t = jnp.transpose(a_new, (1, 2, 0)).reshape(Mc, -1)  # (M, l * (C-1))
-    F = (KNS @ a_t).reshape(K.shape[0], K.shape[1], -1) + K[:, :, None] * beta.T[
-        None
-    ]  # (n, l, C-1)
-    m = jnp.maximum(jnp.max(F, axis=-1), 0.0)
-    lse = m + jnp.log(jnp.exp(-m) + jnp.sum(jnp.exp(F - m[..., None]), axis=-1))  # (n, l)
-    fy = jnp.sum(F * Y[:, None, 1:], axis=-1)  # f of the true class (0 for the reference)
-    nll = -jnp.sum(r[:, None] * (fy - lse), axis=0) / n  # (l,)
+    MU = U @ A_inv  # (C-1, N, M); A_inv is symmetric
+    s = jnp.maximum(d - jnp.sum(U * MU, axis=-1), 1e-12)
+    beta = (e - jnp.sum(U * Mb[:, None], axis=-1)) / s  # (C-1, N)
+    a_new = Mb[:, None] - MU * beta[..., None]  # (C-1, N, M): the new coefficients on S
+    per_class = (
+        jnp.sum(a_new * (a_new @ KSS), axis=-1)
+        + 2 * beta * jnp.sum(kS.T[None] * a_new, axis=-1)
+        + beta * beta * jnp.diagonal(K)[None]
+    )  # (C-1, N)
+    C1 = per_class.shape[0]
+    quad = sum(per_class[c] for c in range(C1))  # (N,)
+    F = jnp.einsum("nm,clm->cnl", KNS, a_new) + K[None] * beta[:, None, :]  # (C-1, n, l)
+    planes = [F[c] for c in range(C1)]
+    m = jnp.maximum(functools.reduce(jnp.maximum, planes), 0.0)  # the reference class's 0
+    lse = m + jnp.log(jnp.exp(-m) + sum(jnp.exp(f - m) for f in planes))  # (n, l)
+    fy = sum(Y[:, c + 1][:, None] * f for c, f in enumerate(planes))  # 0 for the reference
+    nll = -(r @ (fy - lse)) / n  # (l,)
     H = nll + 0.5 * lam * quad
     return jnp.where(cand_ok, H, jnp.inf)
 
@@ -498,28 +509,28 @@ class IVM:
         Kj, Yj, rj = jnp.asarray(K), jnp.asarray(Y), jnp.asarray(r, K.dtype)
         hist = [float(np.log(C))]
         bar = tqdm(total=M, desc="IVM import set", disable=not self.progress, leave=False)
-        for k in range(M):
-            state = (Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
-            with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+        with threadpool_limits(1, user_api="blas"):  # small matrices: threads only contend
+            for k in range(M):
+                state = (Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
                 A_inv = np.linalg.inv(np.asarray(_system_matrices(*state)))
-            H = np.asarray(_score_candidates(*state, jnp.asarray(~chosen), A_inv))
-            best = int(np.argmin(H))
-            idx[k], mask[k], chosen[best] = best, 1.0, True
-            alpha, h = self._refit(Kj, idx, mask, alpha, Yj, rj, lam, self.refit_steps)
-            hist.append(h)
-            bar.update()
-            if k >= 1 and abs(hist[-2] - hist[-1]) < self.tol * abs(hist[-1]):
-                break
+                H = np.asarray(_score_candidates(*state, jnp.asarray(~chosen), A_inv))
+                best = int(np.argmin(H))
+                idx[k], mask[k], chosen[best] = best, 1.0, True
+                alpha, h = self._refit(Kj, idx, mask, alpha, Yj, rj, lam, self.refit_steps)
+                hist.append(h)
+                bar.update()
+                if k >= 1 and abs(hist[-2] - hist[-1]) < self.tol * abs(hist[-1]):
+                    break
         bar.close()
         return idx, alpha, mask, hist
 
     @staticmethod
     def _refit(Kj, idx, mask, alpha, Yj, rj, lam, steps):
-        h = None
-        for _ in range(steps):
-            a, h = _newton(Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam)
-            alpha = np.asarray(a)
-        return alpha, float(h)
+        """``steps`` Newton steps in one program; (alpha (M, C-1), H)."""
+        a, h = _newton(
+            Kj, jnp.asarray(idx), jnp.asarray(mask), jnp.asarray(alpha), Yj, rj, lam, steps=steps
+        )
+        return np.asarray(a), float(h)
 
     def _folds(self, n, yi, groups):
         rng = np.random.default_rng(self.seed)
