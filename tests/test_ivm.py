@@ -101,6 +101,9 @@ def test_bad_input(gunpoint):
         IVM(sigma=1.0, lam=1e-3).fit(Xtr[:6], ytr[:5])
     with pytest.raises(ValueError, match="kernel must be"):
         IVM(kernel="rbf")
+    for steps in (0, 2.0):
+        with pytest.raises(ValueError, match="refit_steps must be an int >= 1"):
+            IVM(refit_steps=steps)
     m = IVM(sigma=5.0, lam=1e-3, max_import=5).fit(Xtr[:20], ytr[:20])
     with pytest.raises(ValueError, match="dimensions"):
         m.predict(np.zeros((2, 150, 3)))

@@ -420,7 +420,8 @@ def test_tuning_sweeps_without_recompiling(problem):
 def test_interleaving_api_equals_plan_and_resumes(problem):
     """init / step / result (PlannerState) give plan's result, and the optimisation can be
     split into pieces (a control loop spends the time it has, then resumes). One step
-    program (10 iterations a call) serves every split, so the test compiles 5 programs."""
+    program (10 iterations a call) serves every split, and one plan program (early
+    stopping is traced) serves both plans, so the test compiles 4 programs."""
     from iamp_jax import planner
 
     cfg = dataclasses.replace(CFG, shard_starts=False, covariant=True, learning_rate=0.2)
@@ -428,7 +429,7 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     step = jax.jit(planner.step, static_argnames=("config", "n_iters"))
     result = jax.jit(planner.result, static_argnames="config")
 
-    whole = iamp.plan(problem, config=cfg)
+    whole = iamp.plan(problem, config=cfg, tuning=PlannerTuning.create(cfg))
     state = init(problem, config=cfg)
     assert isinstance(state, planner.PlannerState) and int(state.iteration) == 0
 
@@ -454,8 +455,9 @@ def test_interleaving_api_equals_plan_and_resumes(problem):
     # cost: the same trajectories and costs as stepping that many iterations by hand (n
     # is a multiple of reselect_every here, so both re-select the pairs at the end; step
     # and result do not read stop_every, so cfg's programs serve)
-    early_cfg = dataclasses.replace(cfg, stop_every=10, stop_tol=0.05)
-    early = iamp.plan(problem, config=early_cfg)
+    early = iamp.plan(
+        problem, config=cfg, tuning=PlannerTuning.create(cfg, stop_every=10, stop_tol=0.05)
+    )
     n = int(early.iterations)
     assert 0 < n < cfg.n_iters and n % 10 == 0
     by_hand = result(stepped(n), problem, config=cfg)

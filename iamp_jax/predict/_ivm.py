@@ -365,6 +365,8 @@ class IVM:
         self.select_by = select_by
         if cv_folds < 2:
             raise ValueError(f"cv_folds must be >= 2, got {cv_folds}.")
+        if not isinstance(refit_steps, int) or refit_steps < 1:
+            raise ValueError(f"refit_steps must be an int >= 1, got {refit_steps!r}.")
         self.kernel, self.sigma, self.lam = kernel, sigma, lam
         self.max_import, self.tol, self.refit_steps = max_import, tol, refit_steps
         self.standardize, self.cv_folds = standardize, cv_folds
