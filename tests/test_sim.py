@@ -173,6 +173,20 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     # an escape (the least risky plan) happens only where braking was needed
     assert all(s["braking"] for s in planned if s["escape"])
     assert sum(s["escape"] for s in planned) == ep.metrics["escapes"]
+    # a yield (braking instead of a detour) happens only for an ok plan that detours,
+    # from a moving start; every ok plan is measured against the straight line
+    ratio = sim.LoopConfig().detour_ratio
+    assert all(s["detour"] is not None for s in planned if s["status"] == 0)
+    assert all(s["status"] == 0 and s["detour"] > ratio for s in planned if s["yielded"])
+    assert sum(s["yielded"] for s in planned) == ep.metrics["yields"]
+    # start_after_dwell: the move after a release starts when the release dwell ends,
+    # between replanning ticks, not at the next tick
+    grasp_s = sim.LoopConfig().grasp_s
+    starts = np.array([s["start"] for s in planned])
+    released = [d["released_s"] for d in ep.deliveries]
+    assert released
+    for r in released:
+        assert np.min(np.abs(starts - (r + grasp_s))) < 0.011, (r, starts)
     # the person takes an object only once the gripper has let go and moved clear_m away
     taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
     assert taken, ep.deliveries
@@ -223,6 +237,34 @@ def test_loop_config_errors():
         sim.LoopConfig(physics_dt=1.0)
     with pytest.raises(ValueError, match="rest_m and rest_s"):
         sim.LoopConfig(rest_s=0.0)
+    with pytest.raises(ValueError, match="detour_ratio must be 0"):
+        sim.LoopConfig(detour_ratio=0.5)
+    with pytest.raises(ValueError, match="slow_down must be"):
+        sim.LoopConfig(slow_down=0.5)
+
+
+def test_acceleration_integral_and_retiming():
+    from iamp_jax import metrics
+    from iamp_jax.sim._loop import _accel_integral, _retimed
+
+    rng = np.random.default_rng(0)
+    dt, q = 0.05, np.cumsum(rng.normal(size=(20, 3)), 0) * 0.01
+    qd0 = (q[1] - q[0]) / dt  # arriving at the first segment's velocity: no junction term
+    times = 2.0 + dt * np.arange(20)
+    eq12 = float(metrics.smoothness(q, dt))  # the mean over the 18 interior points
+    np.testing.assert_allclose(_accel_integral(q, times, qd0), eq12 * 18 * dt, rtol=1e-5)
+    kink = _accel_integral(q, times, np.zeros(3))  # arriving at rest adds the junction
+    assert kink > _accel_integral(q, times, qd0)
+    # a non-uniform grid: the differences are exact for a parabola (qdd = 2), so with
+    # no junction term the integral is 4 times the interior points' share of [0, 1]
+    t = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 30)]))
+    par = (t**2)[:, None]
+    J = _accel_integral(par, t, par[1] / t[1])
+    np.testing.assert_allclose(J, 4 * np.sum(0.5 * (t[2:] - t[:-2])), rtol=1e-6)
+    # run twice as slow, the path is the same at twice the elapsed time
+    slow = _retimed(times, q, 2.0)
+    np.testing.assert_allclose(slow(2.0 + 2 * (times - 2.0)), q, atol=1e-12)
+    np.testing.assert_allclose(slow(np.array([100.0])), q[-1:])  # holds past the end
 
 
 def test_format_table_prints_ours_beside_the_paper():

@@ -166,6 +166,21 @@ class LoopConfig:
     detour around them."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
+    start_after_dwell: bool = True
+    """A move starts as soon as the dwell before it ends (planned one step ahead, from the
+    pose the robot holds), not at the next replanning tick after it: the robot no longer
+    idles up to ``step_s`` after every grasp and release, and after a release it is on its
+    way before the person's reach for the object gets there."""
+    detour_ratio: float = 3.0
+    """A plan ``detours`` when its acceleration integral (eq. 12 times the duration, with
+    the junction to the current motion) exceeds this multiple of the straight line's (at
+    least ``_J_FLOOR``). For a detour the loop tries the move ``slow_down`` times slower
+    (the person may have passed by then) and keeps the smoother of the two ok plans; if
+    the kept plan still detours and the robot is moving, it yields instead: brakes to rest
+    for one step, when braking is certified safe and smoother (a delay, like a wait). 0:
+    execute every ok plan as it comes."""
+    slow_down: float = 1.5
+    """Duration factor of the slower alternative to a detour (1: none)."""
     min_move_s: float = 1.0
     """Shortest move, s."""
     max_time_s: float = 120.0
@@ -187,6 +202,15 @@ class LoopConfig:
             )
         if self.objects not in ("layout", "current"):
             raise ValueError(f"objects must be 'layout' or 'current', got {self.objects!r}.")
+        if self.detour_ratio < 0 or (0 < self.detour_ratio <= 1):
+            raise ValueError(
+                f"detour_ratio must be 0 (off) or > 1, got {self.detour_ratio}: a plan detours "
+                "when its acceleration integral is that many times the straight line's."
+            )
+        if self.slow_down < 1:
+            raise ValueError(
+                f"slow_down must be >= 1 (1: no slower alternative), got {self.slow_down}."
+            )
 
 
 @dataclass
@@ -224,6 +248,33 @@ def _nominal(ws: Workspace, q0, q1, floor):
     v = 0.5 * np.asarray(ws.robot.v_limits)
     a = 0.5 * np.asarray(ws.robot.a_limits)
     return float(max(floor, np.max(1.875 * dq / v), np.max(np.sqrt(5.77 * dq / a))))
+
+
+_J_FLOOR = 0.5
+"""rad^2/s^3: the least acceleration integral a detour is measured against (a move of a
+few cm over a second has less, and any correction would look like a detour)."""
+
+
+def _accel_integral(q, times, qd0) -> float:
+    """``int sum_j qdd_j^2 dt`` (eq. 12 times the duration) of waypoints q (T, dof) at
+    times (T,) by non-uniform second differences, with the junction to the motion that
+    arrives at ``q[0]`` at velocity ``qd0`` (dof,)."""
+    q, times = np.asarray(q, np.float64), np.asarray(times, np.float64)
+    h0 = times[1] - times[0]
+    q = np.concatenate([(q[0] - h0 * np.asarray(qd0, np.float64))[None], q])
+    h = np.diff(np.concatenate([[times[0] - h0], times]))
+    v = np.diff(q, axis=0) / h[:, None]
+    a = 2 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None]
+    return float(np.sum(np.sum(a * a, 1) * 0.5 * (h[1:] + h[:-1])))
+
+
+def _retimed(times, q, k):
+    """``t -> (len(t), dof)``: the piecewise-linear path q (T, dof) at times (T,), run k
+    times slower from ``times[0]``."""
+    t0 = times[0]
+    return lambda t: np.stack(
+        [np.interp(t0 + (t - t0) / k, times, q[:, j]) for j in range(q.shape[1])], 1
+    )
 
 
 def _grid(duration: float, pcfg, horizon: float) -> np.ndarray:
@@ -296,7 +347,9 @@ def run_episode(
       ``contacts`` (contact events), ``contact_s`` (duration), ``contact_step_fraction``,
       ``min_distance_m``, ``ok_fraction`` (planning steps with status ok),
       ``unsafe_brakes`` (steps where even braking failed the check), ``escapes`` (of those,
-      steps that took the least risky plan instead), ``compiles`` (during the episode),
+      steps that took the least risky plan instead), ``slowed`` (detours replaced by the
+      slower move) and ``yields`` (detours replaced by braking; ``LoopConfig.detour_ratio``),
+      ``compiles`` (during the episode),
       ``realtime_factor`` (simulated / wall seconds), ``tracking_error_rad`` (largest
       joint deviation of the executed motion from the committed track: 0 in kinematic
       playback), ``finished``.
@@ -346,11 +399,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     attached = None
     events: list[tuple[float, str, int]] = []
     phase, queue = None, []
+    move_from = 0.0  # when the last dwell ends: the next move starts then
     steps, fetches = [], []
     delay = 0.0
     contact_t, dist_t = [], []
     plan_ms, pred_ms = [], []
-    ok_steps = plan_steps = unsafe = escapes = 0
+    ok_steps = plan_steps = unsafe = escapes = slowed = yields = 0
     objects_layout = np.asarray(ws.targets, np.float32)
     bin_pos = {a: np.array([task.person_x + 0.05, (-0.45 if ws.targets[i][1] < 0 else 0.45), 0.0])
                for i, a in enumerate(ids)}  # fmt: skip
@@ -368,6 +422,26 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         human = person.progress(at)
         robot_counts = np.array([1 if a in fetched else 0 for a in ids])
         return tuple(int(x) for x in np.concatenate([human, robot_counts]))
+
+    def solve(move, end, warm_path):
+        """Predict at the move's waypoint times and plan it from its start state.
+
+        move: (start time, q, qd, goal, object positions, sensed frame, seed); end: when
+        it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None."""
+        t_s, q1, qd1, goal, objects, k_obs, seed = move
+        times = t_s + _grid(end - t_s, pcfg, cfg.window_s)
+        hs, ms, hand = _human(
+            predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects,
+            spheres, times - k_obs / fps, ja, jb, u, radii, delivered,
+        )  # fmt: skip
+        warm = None if warm_path is None else warm_path(times)
+        prob = planner.PlanningProblem.create(
+            robot, q1, goal, times=times - t_s, qd_start=qd1, boxes=ws.boxes, human=hs,
+            delta=cfg.delta, seed=seed, warm=warm, weights=cfg.weights,
+        )  # fmt: skip
+        t0 = time.perf_counter()
+        res = jax.block_until_ready(_plan(prob, config=pcfg))
+        return times, prob, res, warm, ms, hand, 1e3 * (time.perf_counter() - t0)
 
     def object_positions(at, q_at=None):
         pos = np.asarray(ws.pickups, np.float64).copy()
@@ -390,8 +464,10 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 if queue:
                     phase = queue.pop(0)
                     if phase["kind"] == "move":
-                        phase["end"] = t_next + _nominal(
-                            ws, track(t_next), phase["goal"], cfg.min_move_s
+                        start = max(t_next, move_from) if cfg.start_after_dwell else t_next
+                        phase["start"] = start
+                        phase["end"] = start + _nominal(
+                            ws, track(start), phase["goal"], cfg.min_move_s
                         )
                         phase["planned"] = False
                     continue
@@ -431,41 +507,58 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     continue
                 break
             if phase["kind"] == "dwell":
-                if phase["until"] <= t_next + 1e-9:
+                # with start_after_dwell, a dwell that ends within the next step hands over
+                # now: the next move is planned to start at its end
+                ends = t_next + dt - 1e-9 if cfg.start_after_dwell else t_next + 1e-9
+                if phase["until"] <= ends:
                     if phase["what"] == "release":
                         fetched.append(phase["obj"])
+                    move_from = phase["until"]
                     phase = None
                     continue
                 break
         # ---- sense, predict and plan the move ------------------------------------------
         step = dict(t=t, status=None, what=None if phase is None else phase.get("what"))
         if phase is not None and phase["kind"] == "move" and k_sensed >= 0:
-            q1 = track(t_next)
-            qd1 = track.velocity(t_next) if phase["planned"] else np.zeros_like(q1)
-            remaining = phase["end"] - t_next
+            t_s = t_next if phase["planned"] else max(t_next, phase["start"])  # plan start
+            q1 = track(t_s)
+            qd1 = track.velocity(t_s) if phase["planned"] else np.zeros_like(q1)
+            remaining = phase["end"] - t_s
             if not phase["planned"] or remaining >= 2 * dt:
                 at_rest = not np.any(np.abs(qd1) > 1e-6)
                 floor = cfg.min_move_s if at_rest else 2 * dt
-                end = max(phase["end"], t_next + _nominal(ws, q1, phase["goal"], floor))
+                end = max(phase["end"], t_s + _nominal(ws, q1, phase["goal"], floor))
                 phase["end"] = end
-                times = t_next + _grid(end - t_next, pcfg, cfg.window_s)
-                t_obs = k_sensed / fps
-                hs, ms, hand = _human(
-                    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person,
-                    k_sensed, objects_layout if cfg.objects == "layout" else
-                    np.asarray(object_positions(t), np.float32), spheres, times - t_obs,
-                    ja, jb, u, radii, delivered,
+                objects = (
+                    objects_layout if cfg.objects == "layout"
+                    else np.asarray(object_positions(t), np.float32)
                 )  # fmt: skip
+                move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
+                times, prob, res, warm, ms, hand, p_ms = solve(
+                    move, end, track if phase["planned"] else None
+                )
                 pred_ms.append(ms)
-                warm = track(times) if phase["planned"] else None
-                prob = planner.PlanningProblem.create(
-                    robot, q1, phase["goal"], times=times - t_next, qd_start=qd1,
-                    boxes=ws.boxes, human=hs, delta=cfg.delta, seed=len(steps), warm=warm,
-                    weights=cfg.weights,
-                )  # fmt: skip
-                t0 = time.perf_counter()
-                res = jax.block_until_ready(_plan(prob, config=pcfg))
-                plan_ms.append(1e3 * (time.perf_counter() - t0))
+                yielded = detour = None
+                if cfg.detour_ratio > 0 and bool(res.ok):
+                    t0 = time.perf_counter()
+                    J = _accel_integral(res.trajectory, times - t_s, qd1)
+                    J0 = max(_accel_integral(_line(prob, pcfg)[0], times - t_s, qd1), _J_FLOOR)
+                    detour = J / J0
+                    if detour > cfg.detour_ratio and cfg.slow_down > 1:  # the move slower
+                        k, path = cfg.slow_down, np.asarray(res.trajectory, np.float64)
+                        alt = solve(move, t_s + k * (end - t_s), _retimed(times, path, k))
+                        J2 = _accel_integral(alt[2].trajectory, alt[0] - t_s, qd1)
+                        if bool(alt[2].ok) and J2 < J:
+                            times, prob, res, warm = alt[:4]
+                            end, J, detour = t_s + k * (end - t_s), J2, J2 / J0
+                            phase["end"] = end
+                            slowed += 1
+                    if detour > cfg.detour_ratio and not at_rest:  # or let the person pass
+                        b = planner.brake(prob, pcfg)
+                        if bool(b.safe) and _accel_integral(b.trajectory, times - t_s, qd1) < J:
+                            yielded = np.asarray(b.trajectory, np.float64)
+                    p_ms += 1e3 * (time.perf_counter() - t0)
+                plan_ms.append(p_ms)
                 plan_steps += 1
                 fb = _fallback(res, prob, dt, pcfg)
                 traj = np.asarray(fb.trajectory, np.float64)
@@ -485,7 +578,16 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                         if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible):
                             kept = cand
                             break
-                if res.ok or kept is not None:
+                if yielded is not None:  # an ok plan, but a swerve: brake, let them pass
+                    ok_steps += 1
+                    yields += 1
+                    yielded[0] = q1
+                    track.commit(times, yielded)
+                    delay += dt
+                    if fetch_rec is not None:
+                        fetch_rec["delay"] += dt
+                    phase["end"] = end + dt
+                elif res.ok or kept is not None:
                     ok_steps += 1
                     track.commit(times, traj if res.ok else kept)
                 else:
@@ -510,8 +612,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 step.update(
                     status=int(res.status), bound=float(res.max_bound), plan_ms=plan_ms[-1],
                     predict_ms=ms, hand=hand, braking=not res.ok and kept is None,
-                    kept=kept is not None, escape=escape, duration=float(end - t_next),
-                    why=why,
+                    kept=kept is not None, escape=escape, duration=float(end - t_s),
+                    why=why, start=float(t_s), detour=detour, yielded=yielded is not None,
                 )  # fmt: skip
         steps.append(step)
         # ---- execute [t, t_next] with MuJoCo ground truth ------------------------------
@@ -613,6 +715,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         plan_steps=plan_steps,
         unsafe_brakes=unsafe,
         escapes=escapes,
+        slowed=slowed,
+        yields=yields,
         compiles=int(n_compiles),
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
         tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),
@@ -709,6 +813,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
         )  # fmt: skip
         res = _plan(prob, config=pcfg)
         fb = _fallback(res, prob, dt, pcfg)
+        planner.brake(prob, pcfg)
         _verify(res.trajectory, prob, pcfg)
         _verify(jnp.asarray(np.asarray(_line(prob, pcfg)[0]), jnp.float32), prob, pcfg)
         jax.block_until_ready(fb.trajectory)

@@ -45,7 +45,8 @@ _METRICS = (
     "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "predict_ms_p50", "predict_ms_p99",
     "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
     "contact_s", "contact_step_fraction", "min_distance_m", "ok_fraction", "unsafe_brakes",
-    "escapes", "compiles", "realtime_factor", "tracking_error_rad", "finished",
+    "escapes", "slowed", "yields", "compiles", "realtime_factor", "tracking_error_rad",
+    "finished",
 )  # fmt: skip
 
 
