@@ -273,11 +273,10 @@ def _accel_integral(q, times, qd0) -> float:
 
 def _retimed(times, q, k):
     """``t -> (len(t), dof)``: the piecewise-linear path q (T, dof) at times (T,), run k
-    times slower from ``times[0]``."""
-    t0 = times[0]
-    return lambda t: np.stack(
-        [np.interp(t0 + (t - t0) / k, times, q[:, j]) for j in range(q.shape[1])], 1
-    )
+    times slower from ``times[0]`` (a ``Track`` of it, read at the slowed clock)."""
+    path = Track(q[0], times[0])
+    path.commit(times, q)
+    return lambda t: path(times[0] + (np.asarray(t) - times[0]) / k)
 
 
 def _grid(duration: float, pcfg, horizon: float) -> np.ndarray:
@@ -549,10 +548,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     detour = J / J0
                     if detour > cfg.detour_ratio and cfg.slow_down > 1:  # the move slower
                         k, path = cfg.slow_down, np.asarray(res.trajectory, np.float64)
-                        alt = solve(move, t_s + k * (end - t_s), _retimed(times, path, k))
-                        J2 = _accel_integral(alt[2].trajectory, alt[0] - t_s, qd1)
-                        if bool(alt[2].ok) and J2 < J:
-                            times, prob, res, warm = alt[:4]
+                        a_times, a_prob, a_res, a_warm, *_ = solve(
+                            move, t_s + k * (end - t_s), _retimed(times, path, k)
+                        )
+                        J2 = _accel_integral(a_res.trajectory, a_times - t_s, qd1)
+                        if bool(a_res.ok) and J2 < J:
+                            times, prob, res, warm = a_times, a_prob, a_res, a_warm
                             end, J, detour = t_s + k * (end - t_s), J2, J2 / J0
                             phase["end"] = end
                             slowed += 1
