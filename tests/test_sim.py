@@ -159,8 +159,10 @@ def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
         if k not in _TIMING:
             assert again.metrics[k] == v or (np.isnan(v) and np.isnan(again.metrics[k])), k
     np.testing.assert_array_equal(ep.q, again.q)
-    # clear_m = 0: an object is there for the person from the moment the gripper lets go
-    assert ep.deliveries and all(d["delivered_s"] == d["released_s"] for d in ep.deliveries)
+    # the default clear_m: an object is there for the person only once the gripper has
+    # withdrawn from it, after it let go
+    assert ep.deliveries
+    assert all(d.get("delivered_s", np.inf) > d["released_s"] for d in ep.deliveries)
 
 
 def test_closed_loop_without_prediction_uses_the_current_pose(trained):

@@ -155,15 +155,21 @@ class LoopConfig:
     within ``rest_m`` (m) of its mean over the last ``rest_s`` (s). In 1 s a reach moves
     the hand 20-60 cm, and the waving person's 0.5 Hz, +-15 cm sweep at least 6 cm from
     its mean, even at its turn; the smoothed sensor jitter stays under 3 cm."""
-    clear_m: float = 0.0
+    clear_m: float = 0.15
     """An object counts as delivered, for the person and for the task-aware prediction,
-    once the gripper has released it and moved this far from where it let go, m. 0 (the
-    default, as the tables were measured): at the release, so that the person may reach
-    for it under the gripper while it still dwells there. With 0.15 (a person who waits
-    for the gripper to leave) the prediction arm's escapes after a release vanished on
-    1x4, but its eq. 12 did not fall (seeds 0-2: 8.50 / 6.56 / 9.87 against 5.47 / 7.15
-    / 10.57): the person's reaches then overlap the robot's next delivery, and the plans
-    detour around them."""
+    once the gripper has released it and moved this far from where it let go, m: the
+    person waits for the gripper to withdraw before reaching under it (paper VII: "the
+    human waits till the robot delivers the object"). 0: from the release on, so that
+    the person may reach for it under the gripper while it still dwells there (the
+    tables before 2026-12-21 were measured so). With the timing rules below, 1x4 (one
+    task policy) went from 0 to 0.15 as follows, eq. 12 with prediction (without): seeds
+    0-2 3.43 / 4.04 / 2.16 -> 1.98 / 0.76 / 1.05 (0.91 / 0.70 / 1.13 -> 0.80 / 1.17 /
+    1.27), seeds 3-5 1.85 / 2.43 / 2.69 -> 1.53 / 1.28 / 2.08 (0.89 / 0.67 / 0.69 ->
+    0.93 / 0.91 / 0.84); 2x4 seeds 0-1 10.80 / 6.81 -> 5.83 / 3.21 (0.98 / 0.95 ->
+    0.82 / 1.10). The retreats from a release, where the predicted reach came at the
+    gripper and even braking broke the bound, were most of the prediction arm's eq. 12
+    (before the timing rules, 0.15 alone did not help: the reaches then overlapped the
+    next delivery)."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
     start_after_dwell: bool = True
