@@ -185,9 +185,9 @@ class LoopConfig:
     the kept plan still detours and the robot is moving, it yields instead: brakes to rest
     for one step, when braking is certified safe and smoother (a delay, like a wait). 0:
     execute every ok plan as it comes. With both timing rules on 1x4 (seeds 0-2, one task
-    policy), eq. 12 with prediction 5.47 / 7.15 / 10.57 -> 3.43 / 4.04 / 2.16 and without
-    2.08 / 0.94 / 2.89 -> 0.91 / 0.70 / 1.13; the loop ran 1.5x instead of 2.2x real time
-    (seed 0, with prediction: the second plans)."""
+    policy, ``clear_m=0``), eq. 12 with prediction 5.47 / 7.15 / 10.57 -> 3.43 / 4.04 /
+    2.16 and without 2.08 / 0.94 / 2.89 -> 0.91 / 0.70 / 1.13; the loop ran 1.5x instead
+    of 2.2x real time (seed 0, with prediction: the second plans)."""
     slow_down: float = 1.5
     """Duration factor of the slower alternative to a detour (1: none)."""
     min_move_s: float = 1.0
