@@ -161,7 +161,7 @@ class LoopConfig:
     person waits for the gripper to withdraw before reaching under it (paper VII: "the
     human waits till the robot delivers the object"). 0: from the release on, so that
     the person may reach for it under the gripper while it still dwells there (the
-    tables before 2026-12-21 were measured so). With the timing rules below, 1x4 (one
+    tables' earlier runs were measured so). With the timing rules below, 1x4 (one
     task policy) went from 0 to 0.15 as follows, eq. 12 with prediction (without): seeds
     0-2 3.43 / 4.04 / 2.16 -> 1.98 / 0.76 / 1.05 (0.91 / 0.70 / 1.13 -> 0.80 / 1.17 /
     1.27), seeds 3-5 1.85 / 2.43 / 2.69 -> 1.53 / 1.28 / 2.08 (0.89 / 0.67 / 0.69 ->
