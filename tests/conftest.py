@@ -24,7 +24,16 @@ if _CACHE and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     os.environ["IAMP_TEST_CACHE_OWNER"] = str(os.getpid())
 
-import jax  # noqa: E402  (after the cache settings are in the environment)
+# The tests run XLA:CPU as `iamp demo` and `iamp reproduce` do: multi-output fusion off
+# (iamp_jax/_xla.py), which compiles the planner's programs about a quarter faster. The
+# xdist workers, subprocesses and notebook kernels inherit it. IAMP_TEST_XLA_DEFAULTS=1
+# keeps XLA's defaults (the library's own default, for a user who does not opt in).
+if os.environ.get("IAMP_TEST_XLA_DEFAULTS") != "1":
+    from iamp_jax._xla import tune_xla_for_planning  # noqa: E402  (imports no jax)
+
+    tune_xla_for_planning(warn=False)
+
+import jax  # noqa: E402  (after the cache and XLA settings are in the environment)
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
