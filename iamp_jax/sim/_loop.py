@@ -16,8 +16,8 @@ start of step k (time t):
    (position and velocity on the committed track) to the move's goal, warm-started from
    the committed track; the waypoints span [t + step_s, end], ``end`` the move's
    nominal finish (min-jerk at half the velocity and acceleration limits, at least
-   ``min_move_s``). If no start is feasible, ``planner.hold_if_infeasible`` brakes, the
-   step counts as delay, and the move ends later.
+   ``min_move_s``). If no start is feasible, the arm brakes (``planner.brake``, as
+   ``planner.hold_if_infeasible`` does), the step counts as delay, and the move ends later.
 4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the linear
    interpolation ``verify`` certifies), or, with a scene built with ``mode="position"``,
    by MuJoCo's position actuators tracking it (gravity compensated), while MuJoCo gives
@@ -54,7 +54,6 @@ from ._workspace import Workspace
 __all__ = ["LoopConfig", "Episode", "run_episode", "warm_up"]
 
 _plan = jax.jit(planner.plan, static_argnames="config")
-_fallback = planner.hold_if_infeasible
 _verify = jax.jit(planner.verify, static_argnames="config")
 _line = jax.jit(planner.initial_trajectories, static_argnames="config")
 
@@ -570,8 +569,10 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     p_ms += 1e3 * (time.perf_counter() - t0)
                 plan_ms.append(p_ms)
                 plan_steps += 1
-                fb = _fallback(res, prob, dt, pcfg)
-                traj = np.asarray(fb.trajectory, np.float64)
+                # ``hold_if_infeasible`` in the loop's terms: the plan if ok, else braking
+                # (its own program is not compiled: brake and verify are)
+                fb = None if res.ok else planner.brake(prob, pcfg)
+                traj = np.asarray(res.trajectory if fb is None else fb.trajectory, np.float64)
                 traj[0] = q1
                 kept = None
                 why = None
@@ -794,7 +795,7 @@ def _human(
 def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float:
     """Compile everything a step of ``config``'s arm runs, so that no step compiles.
 
-    Runs the predictor's online path for every progress state, the planner, its fallback,
+    Runs the predictor's online path for every progress state, the planner, braking,
     ``verify`` and the straight line for the human obstacles the arm plans against (the
     held pose; with ``config.prediction`` also the prediction's mixture), and the flange
     positions. Returns the seconds it took.
@@ -825,8 +826,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
             delta=config.delta, warm=np.repeat(q[None], len(rel), 0),
         )  # fmt: skip
         res = _plan(prob, config=pcfg)
-        fb = _fallback(res, prob, dt, pcfg)
-        planner.brake(prob, pcfg)
+        fb = planner.brake(prob, pcfg)
         _verify(res.trajectory, prob, pcfg)
         _verify(jnp.asarray(np.asarray(_line(prob, pcfg)[0]), jnp.float32), prob, pcfg)
         jax.block_until_ready(fb.trajectory)
