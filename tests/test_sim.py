@@ -222,44 +222,6 @@ def test_closed_loop_with_position_control(trained):
         sim.ReproduceConfig(execution="torque")
 
 
-def test_held_pose_as_equal_hypotheses_plans_as_one():
-    """The prediction arm's held pose (``_held`` with A copies of weight 1 / A, the shape of
-    the prediction, so that one set of programs serves both) is the same obstacle as the
-    single hypothesis: the same bounds at every check point and the same plan."""
-    import jax
-
-    from iamp_jax import planner
-    from iamp_jax.human import KINECT_UPPER_10
-    from iamp_jax.sim._loop import _held, synthetic_pose
-
-    ws = sim.workspace(TASK, "iiwa14")
-    ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
-    T, A = 8, len(TASK.ids)
-    line = jnp.asarray(np.linspace(ws.q_home, ws.q_pick[0], T), jnp.float32)
-    mid = np.asarray(ws.robot.flange(line[T // 2]))[:3, 3]
-    pose = synthetic_pose(ws)
-    pose = pose + (mid + [0.0, 0.0, 0.12] - pose[9])  # the right hand above the path
-    one, many = (_held(pose, 0.03, ja, jb, u, radii, T, n) for n in (1, A))
-    assert many.means.shape[0] == A and float(jnp.sum(many.weights)) == pytest.approx(1.0)
-    cfg = planner.PlannerConfig(n_waypoints=T, n_starts=2, n_iters=10, stop_every=0)
-    verify = jax.jit(planner.verify, static_argnames="config")
-    plan = jax.jit(planner.plan, static_argnames="config")
-    out = {}
-    for name, hs in (("one", one), ("many", many)):
-        p = planner.PlanningProblem.create(
-            ws.robot, ws.q_home, ws.q_pick[0], n_waypoints=T, duration=2.0, boxes=ws.boxes,
-            human=hs, delta=0.95,
-        )  # fmt: skip
-        out[name] = (verify(line, p, cfg), plan(p, config=cfg))
-    (c1, r1), (cA, rA) = out["one"], out["many"]
-    assert float(c1.max_bound) > 1e-3  # the person matters on the straight line
-    np.testing.assert_allclose(
-        np.asarray(cA.bound_checks), np.asarray(c1.bound_checks), rtol=1e-4, atol=1e-9
-    )
-    assert int(rA.status) == int(r1.status)
-    np.testing.assert_allclose(np.asarray(rA.trajectory), np.asarray(r1.trajectory), atol=1e-4)
-
-
 def test_run_episode_refuses_a_predictor_of_another_arrangement(trained):
     ws8 = sim.workspace(synthetic.TableTaskConfig(arrangement="2x4"), "iiwa14")
     with pytest.raises(ValueError, match="knows 4 actions but the 2x4 workspace has 8"):

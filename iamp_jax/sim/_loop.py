@@ -36,7 +36,7 @@ counts the backend compiles during the episode (``metrics["compiles"]``) to prov
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
@@ -757,14 +757,14 @@ def _human(
         obs = np.concatenate([np.repeat(obs[:1], pad, 0), obs])
         valid = np.concatenate([np.repeat(valid[:1], pad, 0), valid])
     filled = _fill(obs, valid)
-    T, n_hyp = len(rel_times), _n_hyp(predictor, cfg)
+    T = len(rel_times)
     record = None
     if filled is None:  # a joint untracked over the whole window: hold the last seen pose
         seen = np.asarray(valid_buf).any(0)
         last = _fill(np.asarray(obs_buf), np.asarray(valid_buf)) if seen.all() else None
         pose = last[-1] if last is not None else person.frame_pose(0)
         age = n_p / fps
-        hs = _held(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T, n_hyp)
+        hs = _held(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
         return hs, 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
     available = _available(person.ids, delivered, progress) if cfg.task_aware else None
@@ -775,7 +775,7 @@ def _human(
     use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
     if cfg.prediction and waiting:  # nothing the person could take: they wait
-        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T, n_hyp)
+        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
     elif cfg.prediction:
         hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
     else:
@@ -812,10 +812,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
     A = len(ws.task.ids)
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
-    # one shape with prediction (the held pose as A equal hypotheses, ``_held``)
-    obstacles = [
-        _held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel), _n_hyp(predictor, config))
-    ]
+    obstacles = [_held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
     if config.prediction:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
     constant_velocity(obs[None].astype(np.float32), n_f, fps)
@@ -879,27 +876,8 @@ def _at_rest(window, rest_m: float) -> bool:
     return bool(np.max(np.linalg.norm(w - w.mean(0), axis=-1)) <= rest_m)
 
 
-def _held(pose, sigma, ja, jb, u, radii, T, n_hyp=1):
-    """The current pose's body spheres, held still with isotropic ``sigma`` (m).
-
-    ``n_hyp`` copies of that one hypothesis, each of weight ``1 / n_hyp``: the same
-    mixture (its bound, cost and screen are those of the single hypothesis) in the shape
-    of an ``n_hyp``-action prediction, so that the prediction arm plans against the held
-    pose and the prediction with one set of programs instead of two.
-    """
+def _held(pose, sigma, ja, jb, u, radii, T):
+    """The current pose's body spheres, held still with isotropic ``sigma`` (m)."""
     pose = np.asarray(pose, np.float64)
     centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
-    hs = planner.static_human(centres, sigma, radii, T)
-    if n_hyp == 1:
-        return hs
-    tile = lambda x: jnp.repeat(x, n_hyp, axis=0)  # noqa: E731
-    return replace(
-        hs, weights=jnp.full((n_hyp,), 1.0 / n_hyp, hs.weights.dtype),
-        means=tile(hs.means), covs=tile(hs.covs),
-    )  # fmt: skip
-
-
-def _n_hyp(predictor, cfg) -> int:
-    """Hypotheses of the held pose (``_held``): the prediction's action count in the
-    prediction arm, one without prediction."""
-    return len(predictor.action_names_) if cfg.prediction else 1
+    return planner.static_human(centres, sigma, radii, T)
