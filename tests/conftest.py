@@ -29,7 +29,7 @@ if _CACHE and "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 # xdist workers, subprocesses and notebook kernels inherit it. IAMP_TEST_XLA_DEFAULTS=1
 # keeps XLA's defaults (the library's own default, for a user who does not opt in).
 if os.environ.get("IAMP_TEST_XLA_DEFAULTS") != "1":
-    from iamp_jax._xla import tune_xla_for_planning  # noqa: E402  (imports no jax)
+    from iamp_jax._xla import tune_xla_for_planning  # noqa: E402  (starts no XLA backend)
 
     tune_xla_for_planning(warn=False)
 
