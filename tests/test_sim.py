@@ -247,24 +247,24 @@ def test_loop_config_errors():
 
 def test_acceleration_integral_and_retiming():
     from iamp_jax import metrics
-    from iamp_jax.sim._loop import _accel_integral, _retimed
+    from iamp_jax.sim._timing import accel_integral, retimed
 
     rng = np.random.default_rng(0)
     dt, q = 0.05, np.cumsum(rng.normal(size=(20, 3)), 0) * 0.01
     qd0 = (q[1] - q[0]) / dt  # arriving at the first segment's velocity: no junction term
     times = 2.0 + dt * np.arange(20)
     eq12 = float(metrics.smoothness(q, dt))  # the mean over the 18 interior points
-    np.testing.assert_allclose(_accel_integral(q, times, qd0), eq12 * 18 * dt, rtol=1e-5)
-    kink = _accel_integral(q, times, np.zeros(3))  # arriving at rest adds the junction
-    assert kink > _accel_integral(q, times, qd0)
+    np.testing.assert_allclose(accel_integral(q, times, qd0), eq12 * 18 * dt, rtol=1e-5)
+    kink = accel_integral(q, times, np.zeros(3))  # arriving at rest adds the junction
+    assert kink > accel_integral(q, times, qd0)
     # a non-uniform grid: the differences are exact for a parabola (qdd = 2), so with
     # no junction term the integral is 4 times the interior points' share of [0, 1]
     t = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 30)]))
     par = (t**2)[:, None]
-    J = _accel_integral(par, t, par[1] / t[1])
+    J = accel_integral(par, t, par[1] / t[1])
     np.testing.assert_allclose(J, 4 * np.sum(0.5 * (t[2:] - t[:-2])), rtol=1e-6)
     # run twice as slow, the path is the same at twice the elapsed time
-    slow = _retimed(times, q, 2.0)
+    slow = retimed(times, q, 2.0)
     np.testing.assert_allclose(slow(2.0 + 2 * (times - 2.0)), q, atol=1e-12)
     np.testing.assert_allclose(slow(np.array([100.0])), q[-1:])  # holds past the end
 
@@ -285,21 +285,21 @@ def test_task_aware_availability_and_rest():
     """An action can be under way from its delivery until the person has taken it; the
     person is at rest when every joint stays near its mean, whatever the sensor's jitter,
     and not while they reach or wave (even at the turn of a wave)."""
-    from iamp_jax.sim._loop import _at_rest, _available
+    from iamp_jax.sim._obstacle import at_rest, available_actions
 
     ids = (0, 1, 2, 3)
-    assert _available(ids, set(), [0, 0, 0, 0]).tolist() == [False] * 4
-    assert _available(ids, {0, 2}, [0, 0, 0, 0]).tolist() == [True, False, True, False]
-    assert _available(ids, {0, 2}, [1, 0, 0, 0]).tolist() == [False, False, True, False]
+    assert available_actions(ids, set(), [0, 0, 0, 0]).tolist() == [False] * 4
+    assert available_actions(ids, {0, 2}, [0, 0, 0, 0]).tolist() == [True, False, True, False]
+    assert available_actions(ids, {0, 2}, [1, 0, 0, 0]).tolist() == [False, False, True, False]
     cfg = sim.LoopConfig()
     n = int(round(cfg.rest_s * 15))  # the window at the sensor's 15 Hz
     for seed in range(20):
         still = np.random.default_rng(seed).normal(0, 0.011, (n, 10, 3))  # 11 mm jitter
-        assert _at_rest(still, cfg.rest_m)
+        assert at_rest(still, cfg.rest_m)
     reach = still.copy()
     reach[:, 4, 0] += np.linspace(0.0, 0.3, n)  # one hand reaches 30 cm
-    assert not _at_rest(reach, cfg.rest_m)
+    assert not at_rest(reach, cfg.rest_m)
     wave = still.copy()  # a 0.5 Hz, +-15 cm sweep, the window centred on its turn
     wave[:, 4, 1] += 0.15 * np.cos(2 * np.pi * 0.5 * (np.arange(n) - (n - 1) / 2) / 15)
-    assert not _at_rest(wave, cfg.rest_m)
+    assert not at_rest(wave, cfg.rest_m)
     assert sim.LoopConfig().task_aware and not sim.LoopConfig(task_aware=False).task_aware

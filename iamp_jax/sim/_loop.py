@@ -31,6 +31,10 @@ object, grasp, place above its target, release); each fetch's measured delay is 
 so that Q-learning can learn from it. Nothing compiles inside the loop: the predictor's
 online paths, the planner and its checks are compiled first (``warm_up``), and the result
 counts the backend compiles during the episode (``metrics["compiles"]``) to prove it.
+
+The person as each plan sees them (prediction or held pose) is ``_obstacle``; the move
+timing and the detour measure are ``_timing``; here are the settings, the step itself
+(``_run``, with the detour rule ``_detour_rule``) and the measurement (``_measure``).
 """
 
 from __future__ import annotations
@@ -43,11 +47,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import metrics, planner
-from ..human import KINECT_UPPER_10, synthetic
+from ..human import KINECT_UPPER_10
 from ..planner import CostWeights
 from ..predict import constant_velocity
 from ..task import TaskOrder
+from ._obstacle import held_pose, human_obstacle, score_hand, spheres_fn, synthetic_pose
 from ._person import KinectSensor, SimulatedPerson
+from ._timing import J_FLOOR, accel_integral, nominal_duration, retimed, waypoint_grid
 from ._track import Track
 from ._workspace import Workspace
 
@@ -83,14 +89,6 @@ class _Compiles:
         jax.monitoring.unregister_event_duration_listener(self._on)
 
 
-def _spheres_fn(skeleton):
-    @jax.jit
-    def fn(pred, times, current):
-        return planner.human_spheres(pred, skeleton, times, current=current)
-
-    return fn
-
-
 @dataclass(frozen=True)
 class LoopConfig:
     """Static settings of an episode."""
@@ -119,7 +117,7 @@ class LoopConfig:
         )
     )
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
-    (``_grid``); every step runs all 40 iterations (no early stopping: the Table I/II
+    (``waypoint_grid``); every step runs all 40 iterations (no early stopping: the Table I/II
     figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
     (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. With the
     covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
@@ -179,7 +177,7 @@ class LoopConfig:
     detour_ratio: float = 3.0
     """A plan ``detours`` when its acceleration integral (eq. 12 times the duration, with
     the junction to the current motion) exceeds this multiple of the straight line's (at
-    least ``_J_FLOOR``). For a detour the loop tries the move ``slow_down`` times slower
+    least ``J_FLOOR``). For a detour the loop tries the move ``slow_down`` times slower
     (the person may have passed by then) and keeps the smoother of the two ok plans; if
     the kept plan still detours and the robot is moving, it yields instead: brakes to rest
     for one step, when braking is certified safe and smoother (a delay, like a wait). 0:
@@ -251,70 +249,6 @@ class Episode:
     """(N, J, 3) the person's true pose at ``times``."""
 
 
-def _nominal(ws: Workspace, q0, q1, floor):
-    dq = np.abs(np.asarray(q1) - np.asarray(q0))
-    v = 0.5 * np.asarray(ws.robot.v_limits)
-    a = 0.5 * np.asarray(ws.robot.a_limits)
-    return float(max(floor, np.max(1.875 * dq / v), np.max(np.sqrt(5.77 * dq / a))))
-
-
-_J_FLOOR = 0.5
-"""rad^2/s^3: the least acceleration integral a detour is measured against (a move of a
-few cm over a second has less, and any correction would look like a detour)."""
-
-
-def _accel_integral(q, times, qd0) -> float:
-    """``int sum_j qdd_j^2 dt`` (eq. 12 times the duration) of waypoints q (T, dof) at
-    times (T,) by non-uniform second differences, with the junction to the motion that
-    arrives at ``q[0]`` at velocity ``qd0`` (dof,)."""
-    q, times = np.asarray(q, np.float64), np.asarray(times, np.float64)
-    h0 = times[1] - times[0]
-    q = np.concatenate([(q[0] - h0 * np.asarray(qd0, np.float64))[None], q])
-    h = np.diff(np.concatenate([[times[0] - h0], times]))
-    v = np.diff(q, axis=0) / h[:, None]
-    a = 2 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None]
-    return float(np.sum(np.sum(a * a, 1) * 0.5 * (h[1:] + h[:-1])))
-
-
-def _retimed(times, q, k):
-    """``t -> (len(t), dof)``: the piecewise-linear path q (T, dof) at times (T,), run k
-    times slower from ``times[0]`` (a ``Track`` of it, read at the slowed clock)."""
-    path = Track(q[0], times[0])
-    path.commit(times, q)
-    return lambda t: path(times[0] + (np.asarray(t) - times[0]) / k)
-
-
-def _grid(duration: float, pcfg, horizon: float) -> np.ndarray:
-    """(T,) waypoint times from 0 to ``duration``: the dynamic window's W waypoints spread
-    evenly over the first ``horizon`` seconds (where the prediction is fresh and the next
-    step executes, DESIGN.md 5.12), the rest evenly over the remainder. A move too short
-    for a tail at least as sparse as the head gets an even grid."""
-    T = pcfg.n_waypoints
-    a, W = pcfg.window or (0, T)
-    if a != 0 or W >= T:
-        return np.linspace(0.0, duration, T)
-    step = horizon / (W - 1)
-    if duration < horizon + (T - W) * step:  # the tail would be denser than the head
-        return np.linspace(0.0, duration, T)
-    head = np.linspace(0.0, horizon, W)
-    tail = np.linspace(horizon, duration, T - W + 1)[1:]
-    return np.concatenate([head, tail])
-
-
-def _fill(obs, valid):
-    """Forward-fill (then back-fill) untracked joints of a window (n, J, 3)."""
-    out = np.array(obs, np.float64)
-    n, J, _ = out.shape
-    for j in range(J):
-        ok = np.flatnonzero(valid[:, j])
-        if ok.size == 0:
-            return None
-        idx = np.maximum.accumulate(np.where(valid[:, j], np.arange(n), -1))
-        idx = np.where(idx < 0, ok[0], idx)
-        out[:, j] = out[idx, j]
-    return out
-
-
 def run_episode(
     ws: Workspace,
     predictor,
@@ -374,7 +308,7 @@ def run_episode(
     n_p = predictor.config_.features.n_p
     n_f = predictor.config_.features.n_f
     fps = float(task.fps)
-    spheres = _spheres_fn(KINECT_UPPER_10)
+    spheres = spheres_fn(KINECT_UPPER_10)
     warm_up(ws, predictor, cfg, spheres)
 
     with _Compiles() as compiles:
@@ -408,10 +342,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     phase, queue = None, []
     move_from = 0.0  # when the last dwell ends: the next move starts then
     steps, fetches = [], []
-    delay = 0.0
-    contact_t, dist_t = [], []
-    plan_ms, pred_ms = [], []
-    ok_steps = plan_steps = unsafe = escapes = slowed = yields = 0
+    tally = _Tally()
     objects_layout = np.asarray(ws.targets, np.float32)
     bin_pos = {a: np.array([task.person_x + 0.05, (-0.45 if ws.targets[i][1] < 0 else 0.45), 0.0])
                for i, a in enumerate(ids)}  # fmt: skip
@@ -436,8 +367,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         move: (start time, q, qd, goal, object positions, sensed frame, seed); end: when
         it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None."""
         t_s, q1, qd1, goal, objects, k_obs, seed = move
-        times = t_s + _grid(end - t_s, pcfg, cfg.window_s)
-        hs, ms, hand = _human(
+        times = t_s + waypoint_grid(end - t_s, pcfg, cfg.window_s)
+        hs, ms, hand = human_obstacle(
             predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects,
             spheres, times - k_obs / fps, ja, jb, u, radii, delivered,
         )  # fmt: skip
@@ -473,7 +404,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     if phase["kind"] == "move":
                         start = max(t_next, move_from) if cfg.start_after_dwell else t_next
                         phase["start"] = start
-                        phase["end"] = start + _nominal(
+                        phase["end"] = start + nominal_duration(
                             ws, track(start), phase["goal"], cfg.min_move_s
                         )
                         phase["planned"] = False
@@ -534,7 +465,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
             if not phase["planned"] or remaining >= 2 * dt:
                 at_rest = not np.any(np.abs(qd1) > 1e-6)
                 floor = cfg.min_move_s if at_rest else 2 * dt
-                end = max(phase["end"], t_s + _nominal(ws, q1, phase["goal"], floor))
+                end = max(phase["end"], t_s + nominal_duration(ws, q1, phase["goal"], floor))
                 phase["end"] = end
                 objects = (
                     objects_layout if cfg.objects == "layout"
@@ -544,31 +475,17 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 times, prob, res, warm, ms, hand, p_ms = solve(
                     move, end, track if phase["planned"] else None
                 )
-                pred_ms.append(ms)
+                tally.pred_ms.append(ms)
                 yielded = detour = None
                 if cfg.detour_ratio > 0 and bool(res.ok):
                     t0 = time.perf_counter()
-                    J = _accel_integral(res.trajectory, times - t_s, qd1)
-                    J0 = max(_accel_integral(_line(prob, pcfg)[0], times - t_s, qd1), _J_FLOOR)
-                    detour = J / J0
-                    if detour > cfg.detour_ratio and cfg.slow_down > 1:  # the move slower
-                        k, path = cfg.slow_down, np.asarray(res.trajectory, np.float64)
-                        a_times, a_prob, a_res, a_warm, *_ = solve(
-                            move, t_s + k * (end - t_s), _retimed(times, path, k)
-                        )
-                        J2 = _accel_integral(a_res.trajectory, a_times - t_s, qd1)
-                        if bool(a_res.ok) and J2 < J:
-                            times, prob, res, warm = a_times, a_prob, a_res, a_warm
-                            end, J, detour = t_s + k * (end - t_s), J2, J2 / J0
-                            phase["end"] = end
-                            slowed += 1
-                    if detour > cfg.detour_ratio and not at_rest:  # or let the person pass
-                        b = planner.brake(prob, pcfg)
-                        if bool(b.safe) and _accel_integral(b.trajectory, times - t_s, qd1) < J:
-                            yielded = np.asarray(b.trajectory, np.float64)
+                    (times, prob, res, warm), end, detour, yielded = _detour_rule(
+                        cfg, solve, move, (times, prob, res, warm), end, at_rest, tally
+                    )
+                    phase["end"] = end
                     p_ms += 1e3 * (time.perf_counter() - t0)
-                plan_ms.append(p_ms)
-                plan_steps += 1
+                tally.plan_ms.append(p_ms)
+                tally.plan_steps += 1
                 # ``hold_if_infeasible`` in the loop's terms: the plan if ok, else braking
                 # (its own program is not compiled: brake and verify are)
                 fb = None if res.ok else planner.brake(prob, pcfg)
@@ -590,22 +507,22 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                             kept = cand
                             break
                 if yielded is not None:  # an ok plan, but a swerve: brake, let them pass
-                    ok_steps += 1
-                    yields += 1
+                    tally.ok_steps += 1
+                    tally.yields += 1
                     yielded[0] = q1
                     track.commit(times, yielded)
-                    delay += dt
+                    tally.delay += dt
                     if fetch_rec is not None:
                         fetch_rec["delay"] += dt
                     phase["end"] = end + dt
                 elif res.ok or kept is not None:
-                    ok_steps += 1
+                    tally.ok_steps += 1
                     track.commit(times, traj if res.ok else kept)
                 else:
-                    delay += dt
+                    tally.delay += dt
                     if fetch_rec is not None:
                         fetch_rec["delay"] += dt
-                    unsafe += int(not bool(fb.safe))
+                    tally.unsafe += int(not bool(fb.safe))
                     escape = (
                         not bool(fb.safe)
                         and why["limits"]
@@ -614,14 +531,14 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                         and why["bound"] < float(fb.check.max_bound)
                     )
                     if escape:  # braking breaks the bound too: take the least risky motion
-                        escapes += 1
+                        tally.escapes += 1
                         traj = np.asarray(res.trajectory, np.float64)
                         traj[0] = q1
                     track.commit(times, traj)
                     phase["end"] = end + dt
                 phase["planned"] = True
                 step.update(
-                    status=int(res.status), bound=float(res.max_bound), plan_ms=plan_ms[-1],
+                    status=int(res.status), bound=float(res.max_bound), plan_ms=tally.plan_ms[-1],
                     predict_ms=ms, hand=hand, braking=not res.ok and kept is None,
                     kept=kept is not None, escape=escape, duration=float(end - t_s),
                     why=why, start=float(t_s), detour=detour, yielded=yielded is not None,
@@ -667,8 +584,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     scene.forward()
                 c = scene.contacts()
                 if c.n_human > 0:
-                    contact_t.append(tau)
-                dist_t.append(float(scene.min_distance().distance))
+                    tally.contact_t.append(tau)
+                tally.dist_t.append(float(scene.min_distance().distance))
         t = t_next
         bar.update(dt)
         done = person.completion_time()
@@ -678,17 +595,93 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     bar.close()
     wall = time.perf_counter() - wall0
     n_compiles = compiles.count  # the metrics below compile their own small ops
+    executed = (np.asarray(q_phys), np.asarray(t_phys)) if position else None
+    return _measure(
+        cfg, robot, person, track, executed, tally, steps, fetches, handover, len(fetched) == A,
+        t, wall, n_compiles, n_f, fps,
+    )  # fmt: skip
+
+
+def _detour_rule(cfg, solve, move, plan, end, at_rest, tally):
+    """``LoopConfig.detour_ratio`` on an ok plan: measure it against the straight line;
+    if it detours, plan the move ``slow_down`` times slower and keep the smoother ok
+    plan; if the kept one still detours and the robot is moving, brake instead when
+    braking is certified safe and smoother.
+
+    Args:
+      cfg: the ``LoopConfig``.
+      solve: ``solve(move, end, warm_path) -> (times, prob, res, warm, ...)`` (``_run``).
+      move: the move's (start time, q, qd, goal, objects, sensed frame, seed).
+      plan: the ok plan's (times, prob, res, warm).
+      end: its arrival time, s.
+      at_rest: whether the robot starts the move at rest.
+      tally: counts the slowed moves.
+
+    Returns:
+      (plan, end, detour, yielded): the kept plan and its arrival time, its acceleration
+      integral over the straight line's, and the braking trajectory (T, dof) to run
+      instead, or None.
+    """
+    pcfg = cfg.planner
+    t_s, qd1 = move[0], move[2]
+    times, prob, res, _ = plan
+    J = accel_integral(res.trajectory, times - t_s, qd1)
+    J0 = max(accel_integral(_line(prob, pcfg)[0], times - t_s, qd1), J_FLOOR)
+    detour = J / J0
+    if detour > cfg.detour_ratio and cfg.slow_down > 1:  # the move slower
+        k, path = cfg.slow_down, np.asarray(res.trajectory, np.float64)
+        slow_end = t_s + k * (end - t_s)
+        a_times, a_prob, a_res, a_warm, *_ = solve(move, slow_end, retimed(times, path, k))
+        J2 = accel_integral(a_res.trajectory, a_times - t_s, qd1)
+        if bool(a_res.ok) and J2 < J:
+            plan, end, J, detour = (a_times, a_prob, a_res, a_warm), slow_end, J2, J2 / J0
+            tally.slowed += 1
+    yielded = None
+    if detour > cfg.detour_ratio and not at_rest:  # or let the person pass
+        times, prob = plan[0], plan[1]
+        b = planner.brake(prob, pcfg)
+        if bool(b.safe) and accel_integral(b.trajectory, times - t_s, qd1) < J:
+            yielded = np.asarray(b.trajectory, np.float64)
+    return plan, end, detour, yielded
+
+
+@dataclass
+class _Tally:
+    """What an episode counts as it runs: planning outcomes, delay, timings and the ground
+    truth at the physics rate."""
+
+    plan_steps: int = 0
+    ok_steps: int = 0
+    unsafe: int = 0
+    escapes: int = 0
+    slowed: int = 0
+    yields: int = 0
+    delay: float = 0.0
+    """s, the steps that waited or yielded."""
+    plan_ms: list = field(default_factory=list)
+    pred_ms: list = field(default_factory=list)
+    contact_t: list = field(default_factory=list)
+    """Physics times with a robot-human contact."""
+    dist_t: list = field(default_factory=list)
+    """Robot-human distance at each physics step, m."""
+
+
+def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handover, all_fetched,
+             t, wall, n_compiles, n_f, fps) -> Episode:  # fmt: skip
+    """The ``Episode`` of a finished run: the executed motion (the committed track, or
+    MuJoCo's ``executed = (q, t)`` at the physics rate) sampled at ``smooth_dt``, and every
+    metric ``run_episode`` documents."""
     sample_t = np.arange(0.0, t + 1e-9, cfg.smooth_dt)
     q_ref = track(sample_t)
-    if position:  # the executed motion is MuJoCo's, sampled at smooth_dt
-        q_phys, t_phys = np.asarray(q_phys), np.asarray(t_phys)
+    if executed is not None:  # the executed motion is MuJoCo's, sampled at smooth_dt
+        q_phys, t_phys = executed
         q_exec = np.stack([np.interp(sample_t, t_phys, q_phys[:, j]) for j in range(robot.dof)], 1)
     else:
         q_exec = q_ref
-    contact_t = np.asarray(contact_t)
-    dist_t = np.asarray(dist_t)
+    contact_t = np.asarray(tally.contact_t)
+    dist_t = np.asarray(tally.dist_t)
     n_events = int(np.sum(np.diff(contact_t) > 1.5 * cfg.physics_dt) + 1) if contact_t.size else 0
-    contact_steps = len({int(x // dt) for x in contact_t})
+    contact_steps = len({int(x // cfg.step_s) for x in contact_t})
     hand_j = KINECT_UPPER_10.joints.index("hand_right")
     for s in steps:
         rec = s.get("hand")
@@ -697,7 +690,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 t=(rec["k"] + n_f) / fps, mean=rec["mean"][-1, hand_j], sd=rec["sd"][-1, hand_j],
                 truth=person.frame_pose(rec["k"] + n_f)[hand_j],
             )  # fmt: skip
-    hands = [_score_hand(person, s["hand"], n_f) for s in steps if s.get("hand") is not None]
+    hands = [score_hand(person, s["hand"], n_f) for s in steps if s.get("hand") is not None]
     hands = [h for h in hands if h is not None]
 
     def mhd(key):
@@ -710,28 +703,28 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         mhd_cm=mhd("mhd"),
         mhd_hold_cm=mhd("mhd_hold"),
         mhd_cv_cm=mhd("mhd_cv"),
-        predict_ms_p50=pct(pred_ms[1:], 50),
-        predict_ms_p99=pct(pred_ms[1:], 99),
-        plan_ms_p50=pct(plan_ms[1:], 50),
-        plan_ms_p99=pct(plan_ms[1:], 99),
+        predict_ms_p50=pct(tally.pred_ms[1:], 50),
+        predict_ms_p99=pct(tally.pred_ms[1:], 99),
+        plan_ms_p50=pct(tally.plan_ms[1:], 50),
+        plan_ms_p99=pct(tally.plan_ms[1:], 99),
         completion_s=float(t),
         human_done_s=float(person.completion_time() or float("nan")),
-        delay_s=float(delay),
+        delay_s=float(tally.delay),
         human_wait_s=float(person.waiting_s),
         contacts=n_events,
         contact_s=float(contact_t.size * cfg.physics_dt),
         contact_step_fraction=contact_steps / max(len(steps), 1),
         min_distance_m=float(dist_t.min()) if dist_t.size else float("nan"),
-        ok_fraction=ok_steps / max(plan_steps, 1),
-        plan_steps=plan_steps,
-        unsafe_brakes=unsafe,
-        escapes=escapes,
-        slowed=slowed,
-        yields=yields,
+        ok_fraction=tally.ok_steps / max(tally.plan_steps, 1),
+        plan_steps=tally.plan_steps,
+        unsafe_brakes=tally.unsafe,
+        escapes=tally.escapes,
+        slowed=tally.slowed,
+        yields=tally.yields,
         compiles=int(n_compiles),
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
         tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),
-        finished=bool(person.completion_time() is not None and len(fetched) == A),
+        finished=bool(person.completion_time() is not None and all_fetched),
         fetch_order=[int(f["action"]) for f in fetches],
         person_order=[int(a) for a in person.done_actions],
     )
@@ -745,53 +738,6 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     return ep
 
 
-def _human(
-    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects, spheres,
-    rel_times, ja, jb, u, radii, delivered,
-):  # fmt: skip
-    """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record."""
-    t0 = time.perf_counter()
-    obs, valid = _recent(obs_buf, valid_buf, k_obs, n_p)
-    if len(obs) < n_p:  # pad the start of the episode with its first frame
-        pad = n_p - len(obs)
-        obs = np.concatenate([np.repeat(obs[:1], pad, 0), obs])
-        valid = np.concatenate([np.repeat(valid[:1], pad, 0), valid])
-    filled = _fill(obs, valid)
-    T = len(rel_times)
-    record = None
-    if filled is None:  # a joint untracked over the whole window: hold the last seen pose
-        seen = np.asarray(valid_buf).any(0)
-        last = _fill(np.asarray(obs_buf), np.asarray(valid_buf)) if seen.all() else None
-        pose = last[-1] if last is not None else person.frame_pose(0)
-        age = n_p / fps
-        hs = _held(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
-        return hs, 1e3 * (time.perf_counter() - t0), None
-    progress = person.progress(k_obs / fps)
-    available = _available(person.ids, delivered, progress) if cfg.task_aware else None
-    waiting = False
-    if available is not None and not available.any():  # at rest over the last rest_s?
-        recent = _fill(*_recent(obs_buf, valid_buf, k_obs, int(round(cfg.rest_s * fps))))
-        waiting = _at_rest(filled if recent is None else recent, cfg.rest_m)
-    use = available if cfg.condition_on_task and available is not None and available.any() else None
-    pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
-    if cfg.prediction and waiting:  # nothing the person could take: they wait
-        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
-    elif cfg.prediction:
-        hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
-    else:
-        hs = _held(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
-    hs = jax.block_until_ready(hs)
-    ms = 1e3 * (time.perf_counter() - t0)
-    proba = np.asarray(pred.action_proba)[:, None, None, None]
-    means, var = np.asarray(pred.mean), np.asarray(pred.var)
-    mean = np.sum(proba * means, 0)
-    mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
-    cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
-    record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
-                  hold=filled[-1], waiting=bool(waiting))  # fmt: skip
-    return hs, ms, record
-
-
 def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float:
     """Compile everything a step of ``config``'s arm runs, so that no step compiles.
 
@@ -801,18 +747,18 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     positions. Returns the seconds it took.
     """
     t0 = time.perf_counter()
-    spheres = spheres or _spheres_fn(KINECT_UPPER_10)
+    spheres = spheres or spheres_fn(KINECT_UPPER_10)
     predictor.warm_up()
     pcfg, dt = config.planner, config.step_s
     n_p, n_f, fps = predictor.config_.features.n_p, predictor.config_.features.n_f, predictor.fps_
     J = KINECT_UPPER_10.n_joints
     obs = np.asarray(synthetic_pose(ws), np.float64)[None].repeat(n_p, 0)
     valid = np.ones((n_p, J), bool)
-    rel = _grid(2.0, pcfg, config.window_s) + dt
+    rel = waypoint_grid(2.0, pcfg, config.window_s) + dt
     ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
     A = len(ws.task.ids)
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
-    obstacles = [_held(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
+    obstacles = [held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
     if config.prediction:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
     constant_velocity(obs[None].astype(np.float32), n_f, fps)
@@ -830,54 +776,3 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     n = int(round(dt / config.physics_dt))
     jax.block_until_ready(_flanges(ws.robot, jnp.zeros((n, ws.robot.dof), jnp.float32)))
     return time.perf_counter() - t0
-
-
-def synthetic_pose(ws: Workspace) -> np.ndarray:
-    """(J, 3) a seated person at rest in the workspace (for compiling, not for metrics)."""
-    subj = synthetic.draw_subject(ws.task, seed=0)
-    rest = synthetic.rest_positions(subj, ws.task)
-    return synthetic.body_poses(rest["right"][None], rest["left"][None], subj, ws.task)[0]
-
-
-def _score_hand(person, rec, n_f):
-    """MHD of the moving hand over the horizon: mixture mean, constant velocity, hold."""
-    k = rec["k"]
-    if k + n_f >= person.n_frames:
-        return None
-    j = person.moving_hand(k, n_f)
-    if j is None:
-        return None
-    truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
-    hold = np.repeat(rec["hold"][None, j], n_f, 0)
-    score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
-    return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
-                mhd_hold=score(hold))  # fmt: skip
-
-
-def _recent(obs_buf, valid_buf, k_obs, n):
-    """The last ``n`` sensed frames up to frame ``k_obs`` (fewer at the episode's start):
-    positions (m, J, 3) and tracking mask (m, J)."""
-    lo = max(0, k_obs - n + 1)
-    return np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1])
-
-
-def _available(ids, delivered, progress) -> np.ndarray:
-    """(A,) bool: the actions ``Take_i`` that can be under way, those whose object the
-    robot has delivered and the person has not finished taking (progress count 0)."""
-    return np.array([a in delivered and progress[i] == 0 for i, a in enumerate(ids)])
-
-
-def _at_rest(window, rest_m: float) -> bool:
-    """True when every joint of the (n, J, 3) window, after a 3-frame moving average (of
-    the sensor's jitter), stays within ``rest_m`` (m) of its mean over the window."""
-    w = np.asarray(window, np.float64)
-    if len(w) >= 3:
-        w = (w[:-2] + w[1:-1] + w[2:]) / 3
-    return bool(np.max(np.linalg.norm(w - w.mean(0), axis=-1)) <= rest_m)
-
-
-def _held(pose, sigma, ja, jb, u, radii, T):
-    """The current pose's body spheres, held still with isotropic ``sigma`` (m)."""
-    pose = np.asarray(pose, np.float64)
-    centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
-    return planner.static_human(centres, sigma, radii, T)

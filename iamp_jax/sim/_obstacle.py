@@ -1,0 +1,162 @@
+"""The person as each plan sees them: the predictor's mixture as body-sphere Gaussians,
+or the current sensed pose held still (the no-prediction arm, a waiting person, a joint
+untracked over the whole window), with the hand record the MHD figures are scored on;
+and the small tests of the sensed window (gaps, rest, which actions can be under way)."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import metrics, planner
+from ..human import synthetic
+from ..predict import constant_velocity
+from ._workspace import Workspace
+
+__all__ = [
+    "at_rest",
+    "available_actions",
+    "fill_gaps",
+    "held_pose",
+    "human_obstacle",
+    "recent_frames",
+    "score_hand",
+    "spheres_fn",
+    "synthetic_pose",
+]
+
+
+def spheres_fn(skeleton):
+    """A jitted ``fn(prediction, times (T,), current (J, 3)) -> HumanSpheres``: the
+    prediction's mixture as ``skeleton``'s body-sphere Gaussians (``planner.human_spheres``)."""
+
+    @jax.jit
+    def fn(pred, times, current):
+        return planner.human_spheres(pred, skeleton, times, current=current)
+
+    return fn
+
+
+def human_obstacle(
+    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects, spheres,
+    rel_times, ja, jb, u, radii, delivered,
+):  # fmt: skip
+    """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record.
+
+    The last ``n_p`` sensed frames up to frame ``k_obs`` (``obs_buf`` / ``valid_buf``,
+    gaps filled) go to ``predictor.predict`` with the person's progress and the object
+    positions; the prediction arm (``cfg.prediction``) plans against its mixture at
+    ``rel_times`` (T,) s after that frame (``spheres``), unless the task says the person
+    can only be waiting (``LoopConfig.task_aware``: nothing in ``delivered`` left to
+    take, and at rest), when it holds the current pose as the no-prediction arm always
+    does (``held_pose``; ``ja, jb, u, radii`` place the skeleton's spheres). The record
+    (None when a joint was untracked over the whole window) holds the mixture's mean and
+    sd, constant velocity and the held pose over the n_f frames, for the MHD figures."""
+    t0 = time.perf_counter()
+    obs, valid = recent_frames(obs_buf, valid_buf, k_obs, n_p)
+    if len(obs) < n_p:  # pad the start of the episode with its first frame
+        pad = n_p - len(obs)
+        obs = np.concatenate([np.repeat(obs[:1], pad, 0), obs])
+        valid = np.concatenate([np.repeat(valid[:1], pad, 0), valid])
+    filled = fill_gaps(obs, valid)
+    T = len(rel_times)
+    record = None
+    if filled is None:  # a joint untracked over the whole window: hold the last seen pose
+        seen = np.asarray(valid_buf).any(0)
+        last = fill_gaps(np.asarray(obs_buf), np.asarray(valid_buf)) if seen.all() else None
+        pose = last[-1] if last is not None else person.frame_pose(0)
+        age = n_p / fps
+        hs = held_pose(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
+        return hs, 1e3 * (time.perf_counter() - t0), None
+    progress = person.progress(k_obs / fps)
+    available = available_actions(person.ids, delivered, progress) if cfg.task_aware else None
+    waiting = False
+    if available is not None and not available.any():  # at rest over the last rest_s?
+        recent = fill_gaps(*recent_frames(obs_buf, valid_buf, k_obs, int(round(cfg.rest_s * fps))))
+        waiting = at_rest(filled if recent is None else recent, cfg.rest_m)
+    use = available if cfg.condition_on_task and available is not None and available.any() else None
+    pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
+    if cfg.prediction and waiting:  # nothing the person could take: they wait
+        hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
+    elif cfg.prediction:
+        hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
+    else:
+        hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
+    hs = jax.block_until_ready(hs)
+    ms = 1e3 * (time.perf_counter() - t0)
+    proba = np.asarray(pred.action_proba)[:, None, None, None]
+    means, var = np.asarray(pred.mean), np.asarray(pred.var)
+    mean = np.sum(proba * means, 0)
+    mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
+    cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
+    record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
+                  hold=filled[-1], waiting=bool(waiting))  # fmt: skip
+    return hs, ms, record
+
+
+def fill_gaps(obs, valid):
+    """Forward-fill (then back-fill) untracked joints of a window (n, J, 3)."""
+    out = np.array(obs, np.float64)
+    n, J, _ = out.shape
+    for j in range(J):
+        ok = np.flatnonzero(valid[:, j])
+        if ok.size == 0:
+            return None
+        idx = np.maximum.accumulate(np.where(valid[:, j], np.arange(n), -1))
+        idx = np.where(idx < 0, ok[0], idx)
+        out[:, j] = out[idx, j]
+    return out
+
+
+def synthetic_pose(ws: Workspace) -> np.ndarray:
+    """(J, 3) a seated person at rest in the workspace (for compiling, not for metrics)."""
+    subj = synthetic.draw_subject(ws.task, seed=0)
+    rest = synthetic.rest_positions(subj, ws.task)
+    return synthetic.body_poses(rest["right"][None], rest["left"][None], subj, ws.task)[0]
+
+
+def score_hand(person, rec, n_f):
+    """MHD of the moving hand over the horizon: mixture mean, constant velocity, hold."""
+    k = rec["k"]
+    if k + n_f >= person.n_frames:
+        return None
+    j = person.moving_hand(k, n_f)
+    if j is None:
+        return None
+    truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
+    hold = np.repeat(rec["hold"][None, j], n_f, 0)
+    score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
+    return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
+                mhd_hold=score(hold))  # fmt: skip
+
+
+def recent_frames(obs_buf, valid_buf, k_obs, n):
+    """The last ``n`` sensed frames up to frame ``k_obs`` (fewer at the episode's start):
+    positions (m, J, 3) and tracking mask (m, J)."""
+    lo = max(0, k_obs - n + 1)
+    return np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1])
+
+
+def available_actions(ids, delivered, progress) -> np.ndarray:
+    """(A,) bool: the actions ``Take_i`` that can be under way, those whose object the
+    robot has delivered and the person has not finished taking (progress count 0)."""
+    return np.array([a in delivered and progress[i] == 0 for i, a in enumerate(ids)])
+
+
+def at_rest(window, rest_m: float) -> bool:
+    """True when every joint of the (n, J, 3) window, after a 3-frame moving average (of
+    the sensor's jitter), stays within ``rest_m`` (m) of its mean over the window."""
+    w = np.asarray(window, np.float64)
+    if len(w) >= 3:
+        w = (w[:-2] + w[1:-1] + w[2:]) / 3
+    return bool(np.max(np.linalg.norm(w - w.mean(0), axis=-1)) <= rest_m)
+
+
+def held_pose(pose, sigma, ja, jb, u, radii, T):
+    """The current pose's body spheres, held still with isotropic ``sigma`` (m)."""
+    pose = np.asarray(pose, np.float64)
+    centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
+    return planner.static_human(centres, sigma, radii, T)
