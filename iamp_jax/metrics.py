@@ -35,6 +35,13 @@ def modified_hausdorff(a, b):
         )
     if a.shape[0] == 0 or b.shape[0] == 0:
         raise ValueError("modified_hausdorff needs non-empty point sets.")
+    return _mhd(a, b)
+
+
+@jax.jit
+def _mhd(a, b):
+    """``modified_hausdorff`` on checked inputs: one program per shape (op by op, each call
+    dispatched its half a dozen primitives one at a time, about 20 ms on 2 cores)."""
     d2 = jnp.sum((a[:, None, :] - b[None, :, :]) ** 2, axis=-1)
     d = jnp.sqrt(jnp.maximum(d2, 0.0))
     return jnp.maximum(jnp.mean(jnp.min(d, axis=1)), jnp.mean(jnp.min(d, axis=0)))
@@ -53,5 +60,11 @@ def smoothness(q, dt):
     q = _finite(jnp.asarray(q), "q")
     if q.ndim != 2 or q.shape[0] < 3:
         raise ValueError(f"q must be (n + 1, dof) with at least 3 waypoints, got {q.shape}.")
+    return _smoothness(q, dt)
+
+
+@jax.jit
+def _smoothness(q, dt):
+    """``smoothness`` on checked inputs, as one program per shape."""
     qdd = (q[2:] - 2 * q[1:-1] + q[:-2]) / (dt * dt)
     return jnp.mean(jnp.sum(qdd * qdd, axis=1))

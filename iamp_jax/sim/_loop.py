@@ -49,9 +49,15 @@ import numpy as np
 from .. import metrics, planner
 from ..human import KINECT_UPPER_10
 from ..planner import CostWeights
-from ..predict import constant_velocity
 from ..task import TaskOrder
-from ._obstacle import held_pose, human_obstacle, score_hand, spheres_fn, synthetic_pose
+from ._obstacle import (
+    cv_forecast,
+    held_pose,
+    human_obstacle,
+    score_hand,
+    spheres_fn,
+    synthetic_pose,
+)
 from ._person import KinectSensor, SimulatedPerson
 from ._timing import J_FLOOR, accel_integral, nominal_duration, retimed, waypoint_grid
 from ._track import Track
@@ -761,7 +767,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     obstacles = [held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
     if config.prediction:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
-    constant_velocity(obs[None].astype(np.float32), n_f, fps)
+    cv_forecast(obs[None].astype(np.float32), n_f, fps)
     q = np.asarray(ws.q_home)
     for hs in obstacles:
         prob = planner.PlanningProblem.create(

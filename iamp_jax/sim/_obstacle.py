@@ -18,6 +18,7 @@ from ._workspace import Workspace
 
 __all__ = [
     "at_rest",
+    "cv_forecast",
     "available_actions",
     "fill_gaps",
     "held_pose",
@@ -27,6 +28,10 @@ __all__ = [
     "spheres_fn",
     "synthetic_pose",
 ]
+
+
+cv_forecast = jax.jit(constant_velocity, static_argnums=(1, 2))
+"""``predict.constant_velocity`` as one program (the hand record's baseline, every step)."""
 
 
 def spheres_fn(skeleton):
@@ -91,7 +96,7 @@ def human_obstacle(
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
     mean = np.sum(proba * means, 0)
     mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
-    cv = np.asarray(constant_velocity(filled[None].astype(np.float32), n_f, fps))[0]
+    cv = np.asarray(cv_forecast(filled[None].astype(np.float32), n_f, fps))[0]
     record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
                   hold=filled[-1], waiting=bool(waiting))  # fmt: skip
     return hs, ms, record
