@@ -40,8 +40,8 @@ def modified_hausdorff(a, b):
 
 @jax.jit
 def _mhd(a, b):
-    """``modified_hausdorff`` on checked inputs: one program per shape (op by op, each call
-    dispatched its half a dozen primitives one at a time, about 20 ms on 2 cores)."""
+    """``modified_hausdorff`` on checked inputs, as one program per shape (op by op, a call
+    dispatched its half a dozen primitives one at a time: 0.7-0.9 ms against 0.3 ms)."""
     d2 = jnp.sum((a[:, None, :] - b[None, :, :]) ** 2, axis=-1)
     d = jnp.sqrt(jnp.maximum(d2, 0.0))
     return jnp.maximum(jnp.mean(jnp.min(d, axis=1)), jnp.mean(jnp.min(d, axis=0)))

@@ -18,8 +18,8 @@ from ._workspace import Workspace
 
 __all__ = [
     "at_rest",
-    "cv_forecast",
     "available_actions",
+    "cv_forecast",
     "fill_gaps",
     "held_pose",
     "human_obstacle",
@@ -68,7 +68,6 @@ def human_obstacle(
         valid = np.concatenate([np.repeat(valid[:1], pad, 0), valid])
     filled = fill_gaps(obs, valid)
     T = len(rel_times)
-    record = None
     if filled is None:  # a joint untracked over the whole window: hold the last seen pose
         seen = np.asarray(valid_buf).any(0)
         last = fill_gaps(np.asarray(obs_buf), np.asarray(valid_buf)) if seen.all() else None
