@@ -179,7 +179,8 @@ def test_pure_current_pose_kernel_ignores_earlier_frames():
 
 def test_selection_compiles_one_refit_program_per_slot_count():
     # the grown import sets differ in size per fold and bandwidth; padded to the slot
-    # count, the warm-started lam path reuses one compiled Newton step
+    # count (and every fold's training rows to one width), the warm-started lam path
+    # reuses one compiled Newton step; the final fit on all rows adds the second
     from iamp_jax.predict import _ivm
 
     rng = np.random.default_rng(3)
@@ -191,4 +192,31 @@ def test_selection_compiles_one_refit_program_per_slot_count():
     clf = IVM(max_import=30, now_grid=(0.0,), tol=1e-2).fit(X, y, groups=np.arange(63) % 7)
     assert clf.selection_ is not None and len(clf.selection_) == 3 * 5
     assert len(clf.import_indices_) < 30
-    assert _ivm._newton._cache_size() - before <= 1
+    assert _ivm._newton._cache_size() - before <= 2
+
+
+def _small_gram(n=48, seed=5):
+    rng = np.random.default_rng(seed)
+    y = np.arange(n) % 3
+    V = rng.normal(size=(n, 2)) + 1.5 * np.eye(3)[y][:, :2]
+    K = np.exp(-0.5 * ((V[:, None] - V[None]) ** 2).sum(-1))
+    return K, y
+
+
+def test_growth_on_the_training_rows_alone_equals_the_weighted_growth():
+    # a fold's fit on its training rows (padded with zero-weight, never-chosen rows) is
+    # the fit on the whole Gram with the held-out rows weighted 0
+    K, y = _small_gram()
+    train = np.arange(len(y)) % 4 != 0
+    clf = IVM(max_import=12, tol=1e-6)
+    clf.classes_ = np.unique(y)
+    with jax.enable_x64(True):
+        idx, alpha, mask, hist = clf._grow(K, y, train.astype(float), 1e-2, train)
+        rows = np.flatnonzero(train)
+        sub = np.r_[rows, np.full(4, rows[0])]  # 4 padding rows
+        r = (np.arange(len(sub)) < len(rows)).astype(float)
+        idx2, alpha2, mask2, hist2 = clf._grow(K[np.ix_(sub, sub)], y[sub], r, 1e-2, r > 0)
+    assert mask.sum() == mask2.sum() > 1
+    np.testing.assert_array_equal(sub[idx2[mask2 > 0]], idx[mask > 0])
+    np.testing.assert_allclose(alpha2, alpha, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(hist2, hist, rtol=1e-10)
