@@ -190,6 +190,33 @@ def test_min_bound_no_looser_than_volume():
     assert np.all(np.asarray(mn.bound_checks) <= np.asarray(vol.bound_checks) * (1 + 1e-5))
 
 
+def test_brake_shares_the_compiled_check_with_verify():
+    # brake runs two programs, the braking trajectory and verify as jax.jit(verify)
+    # compiles it, so a caller's own check of the same problem shape compiles nothing
+    # more (a braking program with the check inside would need a second copy)
+    robot = iamp.robot.iiwa14()
+    T = 7  # a shape no other test here uses
+    cfg = PlannerConfig(n_waypoints=T)
+    p = _scenario(robot, np.random.default_rng(5), T)
+    p = p.replace(qd_start=jnp.full((robot.dof,), 0.3, jnp.float32))
+    b = brake(p, cfg)
+    compiled = []
+
+    def listen(event, seconds, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiled.append(seconds)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        ref = verify(b.trajectory, p, cfg)
+        jax.block_until_ready(ref)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    assert compiled == []
+    assert bool(b.safe) == bool(ref.feasible)
+    np.testing.assert_array_equal(np.asarray(b.check.bound_checks), np.asarray(ref.bound_checks))
+
+
 @pytest.mark.slow
 def test_braking_within_limits_and_reports_unsafe():
     robot = iamp.robot.iiwa14()

@@ -43,6 +43,7 @@ class Fallback:
     """``verify`` of the returned trajectory."""
 
 
+@jax.jit
 def _braking(problem: PlanningProblem, fraction):
     q0, qd = problem.q_start, problem.qd_start
     a = fraction * problem.robot.a_limits
@@ -54,18 +55,25 @@ def _braking(problem: PlanningProblem, fraction):
     return jnp.where(t_s > 0, q, jnp.broadcast_to(q0, q.shape)), t_s
 
 
-@functools.partial(jax.jit, static_argnames="config")
+_verify = jax.jit(verify, static_argnames="config")  # the same compiled program as any jit of it
+
+
 def brake(problem: PlanningProblem, config: PlannerConfig) -> Fallback:
     """Brake from ``problem.q_start`` at ``problem.qd_start`` to rest, then hold.
 
     Uniform deceleration within ``config.limit_fraction`` of the acceleration limits, all
     joints stopping together, sampled at ``problem.times`` and checked by ``verify``.
 
+    Called eagerly it runs two programs: the braking trajectory, and ``verify`` as
+    ``jax.jit(verify)`` compiles it, so a caller that also verifies plans (the closed
+    loop) compiles the check once per problem shape instead of once more inside a
+    braking program (4.5-5 s per shape on the 2-core CPU). Under ``jit`` it traces inline.
+
     Returns:
       ``Fallback`` with ``braking`` True and ``delay`` 0 (the caller adds its step).
     """
     q, t_s = _braking(problem, config.limit_fraction)
-    check = verify(q, problem, config)
+    check = _verify(q, problem, config)
     return Fallback(
         trajectory=q,
         delay=jnp.zeros((), q.dtype),
