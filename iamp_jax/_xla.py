@@ -1,20 +1,32 @@
 """XLA:CPU settings for planning-heavy processes (``iamp demo``, ``iamp reproduce``, the
 planner benchmarks' subprocess rows).
 
-XLA:CPU's multi-output fusion merges sibling fusions into one kernel. On the planner's
-program it costs more than it saves: with it off, one default replanning step compiled
-in 22 s instead of 31 s and ran in 62 ms instead of 85 ms (the crossing problem, 2-core
-CPU, 2 runs each; ``bench/bench_plan.py`` measures it beside the default). The global
-alignment kernel's row engine needs it: ``gak_matrix`` of 200 series ran 4x slower
-without it (350 against 87 ms), while ``dtw_matrix``, FK and prediction were unchanged
-or faster. XLA reads the setting once per process, when its CPU backend starts, and only
-from the ``XLA_FLAGS`` environment variable (a per-program ``compiler_options`` cannot
-set it), so it is a per-process choice:
+Two settings of XLA:CPU's backend, both measured on the planner's programs (2-core CPU):
 
-- ``iamp demo`` and ``iamp reproduce`` apply it before anything runs (set
+- **multi-output fusion off.** It merges sibling fusions into one kernel. On the
+  planner's program it costs more than it saves: with it off, one default replanning
+  step compiled in 22 s instead of 31 s and ran in 62 ms instead of 85 ms (the crossing
+  problem, 2 runs each; ``bench/bench_plan.py`` measures it beside the default). The
+  global alignment kernel's row engine needs it: ``gak_matrix`` of 200 series ran 4x
+  slower without it (350 against 87 ms), while ``dtw_matrix``, FK and prediction were
+  unchanged or faster.
+- **LLVM loop unrolling off** (``xla_cpu_disable_loop_unrolling``). LLVM's code
+  generation is most of a planner compile (about 13 of 20 s for the default step, some
+  730 kernels), and unrolling multiplies the code it generates. With it off as well, the
+  21-problem suite's three programs compiled in 70.6 / 60.8 s against 77.2 / 75.7 s and
+  planned at the same speed (p50 45.3 / 45.7 against 45.6 / 41.0 ms) with the same
+  plans; ``iamp demo --quick`` took 118 / 113 s against 130 / 125 s (the predictor's fit
+  16 against 21 s; predict and plan latencies the same). Results differ in the last
+  float bits (the order of vectorised sums), not in any decision.
+
+XLA reads them once per process, when its CPU backend starts, and only from the
+``XLA_FLAGS`` environment variable (a per-program ``compiler_options`` cannot set them),
+so they are a per-process choice:
+
+- ``iamp demo`` and ``iamp reproduce`` apply them before anything runs (set
   ``IAMP_XLA_TUNING=0`` to keep XLA's defaults); ``iamp train`` and ``iamp bench`` do not;
 - a library user opts in with ``iamp_jax.tune_xla_for_planning()`` before the first
-  computation, or with the flag in ``XLA_FLAGS``.
+  computation, or with ``PLANNING_XLA_FLAGS`` in ``XLA_FLAGS``.
 """
 
 from __future__ import annotations
@@ -24,7 +36,10 @@ import warnings
 
 __all__ = ["PLANNING_XLA_FLAGS", "tune_xla_for_planning"]
 
-PLANNING_XLA_FLAGS = "--xla_backend_extra_options=xla_cpu_use_multi_output_fusion=false"
+PLANNING_XLA_FLAGS = (
+    "--xla_backend_extra_options="
+    "xla_cpu_use_multi_output_fusion=false,xla_cpu_disable_loop_unrolling=true"
+)
 """The ``XLA_FLAGS`` entry that ``tune_xla_for_planning`` adds."""
 
 
@@ -37,7 +52,8 @@ def _backend_started() -> bool:
 
 
 def tune_xla_for_planning(warn: bool = True) -> bool:
-    """Turn XLA:CPU's multi-output fusion off for this process (module docstring).
+    """Turn XLA:CPU's multi-output fusion and LLVM loop unrolling off for this process
+    (module docstring).
 
     Call it before the first JAX computation. It changes nothing when ``XLA_FLAGS``
     already sets ``xla_backend_extra_options`` (yours win) and when

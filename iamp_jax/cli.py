@@ -6,8 +6,9 @@
 - ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 
-``demo`` and ``reproduce`` turn XLA:CPU's multi-output fusion off for their process
-(``_xla.tune_xla_for_planning``; ``IAMP_XLA_TUNING=0`` keeps XLA's defaults).
+``demo`` and ``reproduce`` turn XLA:CPU's multi-output fusion and LLVM loop unrolling off
+for their process (``_xla.tune_xla_for_planning``; ``IAMP_XLA_TUNING=0`` keeps XLA's
+defaults).
 """
 
 from __future__ import annotations
@@ -143,8 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command in ("demo", "reproduce"):
         # the closed loop is planning-bound: XLA:CPU's multi-output fusion off makes the
-        # planner about 1.3x faster to compile and to run (``_xla``; IAMP_XLA_TUNING=0
-        # keeps XLA's defaults)
+        # planner about 1.3x faster to compile and to run, and LLVM loop unrolling off
+        # compiles it 10-20 % faster again (``_xla``; IAMP_XLA_TUNING=0 keeps XLA's
+        # defaults)
         from ._xla import tune_xla_for_planning
 
         tune_xla_for_planning(warn=False)
