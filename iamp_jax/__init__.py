@@ -10,6 +10,7 @@ from . import predict as predict
 from . import robot as robot
 from . import sim as sim
 from . import task as task
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._version import __version__ as __version__
 from ._xla import PLANNING_XLA_FLAGS as PLANNING_XLA_FLAGS
 from ._xla import tune_xla_for_planning as tune_xla_for_planning
@@ -29,5 +30,6 @@ __all__ = [
     "metrics",
     "tune_xla_for_planning",
     "PLANNING_XLA_FLAGS",
+    "enable_compilation_cache",
     "__version__",
 ]

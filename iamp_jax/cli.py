@@ -6,6 +6,10 @@
 - ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 
+``demo``, ``reproduce`` and ``train`` take ``--cache DIR`` (default: ``IAMP_CACHE_DIR``
+when set, else none): compiled programs are kept there and loaded by the next run
+(``_cache.enable_compilation_cache``; opt-in, see there why).
+
 ``demo`` and ``reproduce`` turn XLA:CPU's multi-output fusion and LLVM loop unrolling off
 for their process (``_xla.tune_xla_for_planning``; ``IAMP_XLA_TUNING=0`` keeps XLA's
 defaults).
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -56,6 +61,12 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--quick", action="store_true", help="a small, fast predictor")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
+    for cmd in (d, r, t):
+        cmd.add_argument(
+            "--cache", metavar="DIR", default=os.environ.get("IAMP_CACHE_DIR") or None,
+            help="keep compiled programs in DIR and reuse them in later runs "
+            "(default: $IAMP_CACHE_DIR, else no cache)",
+        )  # fmt: skip
     return p
 
 
@@ -150,6 +161,14 @@ def main(argv: list[str] | None = None) -> int:
         from ._xla import tune_xla_for_planning
 
         tune_xla_for_planning(warn=False)
+    if getattr(args, "cache", None):
+        from ._cache import enable_compilation_cache
+
+        try:
+            print(f"compilation cache: {enable_compilation_cache(args.cache)}")
+        except ValueError as e:
+            print(str(e), file=sys.stderr)
+            return 2
     if args.command == "demo":
         from ._demo import _jsonable, run_demo
 

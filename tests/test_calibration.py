@@ -123,7 +123,7 @@ def test_variance_at_least_latent_plus_noise(fitted):
     var = np.asarray(out.var)[a].reshape(-1)
     sens = np.tile(np.asarray(pred.calibration_.sensing_var).reshape(-1), CFG.features.n_f)
     assert np.all(var >= tot * (1 - 1e-5))
-    assert np.all(var >= tot + sens - 1e-9)
+    assert np.all(var >= (tot + sens) * (1 - 1e-6))  # float32: a few ulp, not an absolute 1e-9
 
 
 def test_growth_past_horizon_is_monotone(fitted):

@@ -76,7 +76,8 @@ def test_predict_function_is_jittable(gunpoint, fitted):
     X = gunpoint[2][:5].astype(np.float32)
     eager = ivm_predict_proba(fitted.params_, X)
     jitted = jax.jit(ivm_predict_proba)(fitted.params_, X)
-    np.testing.assert_allclose(jitted, eager, rtol=1e-5, atol=1e-6)
+    # float32, op by op against one fused program: the sums round differently
+    np.testing.assert_allclose(jitted, eager, rtol=1e-5, atol=1e-5)
 
 
 def test_dtw_kernel_option_warns_on_non_psd_gram(gunpoint):

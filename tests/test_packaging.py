@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -167,3 +168,54 @@ print("ok")
 def test_xla_tuning_applies_before_the_backend_starts_only():
     out = subprocess.run([sys.executable, "-c", _TUNE], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+_CACHE_RUN = """
+import sys, warnings
+import jax, jax.numpy as jnp
+from jax import monitoring
+import iamp_jax as iamp
+
+events = []
+monitoring.register_event_listener(lambda event, **kw: events.append(event))
+iamp.enable_compilation_cache(sys.argv[1])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+f = jax.jit(lambda x: jnp.sin(x) @ x.T + 1.0)
+value = float(f(jnp.arange(64.0).reshape(8, 8) / 64).sum())
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    iamp.enable_compilation_cache(sys.argv[1])  # too late: JAX has decided
+late = any("first compile" in str(x.message) for x in w)
+print("RESULT", value, events.count("/jax/compilation_cache/cache_hits"), late)
+"""
+
+
+def test_the_compilation_cache_is_written_once_and_loaded_by_the_next_process(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    runs = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", _CACHE_RUN, str(tmp_path / "cache")],
+                             capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+        assert out.returncode == 0, out.stderr[-2000:]
+        runs.append(out.stdout.split("RESULT")[-1].split())
+        if len(runs) == 1:
+            entries = sorted(p.name for p in (tmp_path / "cache").iterdir())
+            assert entries, "the first process wrote no cache entry"
+    (v1, hits1, late1), (v2, hits2, late2) = runs
+    assert v1 == v2 and int(hits1) == 0 and int(hits2) >= 1
+    assert late1 == late2 == "True"
+    assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == entries  # nothing new
+
+
+def test_a_cache_that_cannot_be_a_folder_is_a_clear_error(tmp_path, capsys):
+    from iamp_jax import enable_compilation_cache
+    from iamp_jax.cli import main
+
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ValueError, match="is a file"):
+        enable_compilation_cache(f)
+    with pytest.raises(ValueError, match="cannot write"):
+        enable_compilation_cache(f / "below")
+    assert main(["train", str(tmp_path / "missing.npz"), "--out", "m.npz", "--cache", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err

@@ -160,6 +160,23 @@ def test_no_recompile_across_data(problem):
     assert iamp.plan._cache_size() == size
 
 
+def test_a_plan_traces_the_check_once(problem, monkeypatch):
+    """``plan`` traces ``verify`` once (inside the loop's check branch): the loop's
+    placeholder outputs come from the shapes, not from a second trace of the check."""
+    from iamp_jax.planner import _program
+
+    calls = []
+
+    def counted(*a, **k):
+        calls.append(1)
+        return _verify(*a, **k)
+
+    monkeypatch.setattr(_program, "verify", counted)
+    cfg = dataclasses.replace(CFG, n_iters=5)
+    jax.jit(iamp.planner.plan, static_argnames="config").trace(problem, config=cfg)
+    assert len(calls) == 1
+
+
 def test_bad_input_errors(problem):
     r = problem.robot
     q = np.zeros(7)

@@ -17,7 +17,7 @@ import optax
 
 from ._costs import PairData, screen_merged, select_pairs, trajectory_cost
 from ._problem import PlannerConfig, PlanningProblem
-from ._verify import derivatives, moving_index, verify
+from ._verify import Verification, derivatives, moving_index, verify
 
 __all__ = ["PlannerState", "smoothing_basis"]
 
@@ -190,9 +190,13 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     zero = 0 * x0.reshape(-1)[0]  # x0 is finite (sanitised)
     vary = lambda a: a + zero.astype(a.dtype)  # noqa: E731
     state = jax.tree_util.tree_map(vary, program.init(x0, select=False))  # iteration 0 selects
-    # placeholders until the first check
+    # placeholders until the first check, built from the shapes (tracing ``finish`` for
+    # them cost a second trace of ``verify``); ``lax.cond`` checks that they match
+    K, T = x0.shape[0], x0.shape[1] + 2
+    checks = Verification.zeros((K,), T, config.n_checks, x0.dtype)
+    out = (jnp.zeros((K, T) + x0.shape[2:], x0.dtype), jnp.zeros((K,), x0.dtype), checks)
     fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
-    out = jax.tree_util.tree_map(fill, jax.eval_shape(program.finish, state, zero + x0[:, 0, 0]))
+    out = jax.tree_util.tree_map(fill, out)
     # the first block's previous cost: -inf counts it as settled (``check_first_block``)
     first = jnp.where(tuning.check_first_block, -jnp.inf, jnp.inf)
 

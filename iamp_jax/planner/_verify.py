@@ -80,6 +80,16 @@ class Verification:
     feasible: jax.Array
     """() bool."""
 
+    @classmethod
+    def zeros(cls, batch: tuple, T: int, n_checks: int, dtype) -> Verification:
+        """All-zero (all-False) checks of shape ``batch`` for trajectories of T waypoints
+        and ``n_checks`` check points (``PlannerConfig.n_checks``): what ``verify`` returns
+        under ``vmap``, without tracing it (a placeholder for a loop's carry)."""
+        f = lambda *s: jnp.zeros(batch + s, dtype)  # noqa: E731
+        b = lambda: jnp.zeros(batch, bool)  # noqa: E731
+        return cls(limits_ok=b(), clearance=f(), self_clearance=f(), bound=f(T),
+                   bound_checks=f(n_checks), max_bound=f(), violation=f(), feasible=b())  # fmt: skip
+
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
