@@ -87,8 +87,10 @@ class Verification:
         under ``vmap``, without tracing it (a placeholder for a loop's carry)."""
         f = lambda *s: jnp.zeros(batch + s, dtype)  # noqa: E731
         b = lambda: jnp.zeros(batch, bool)  # noqa: E731
-        return cls(limits_ok=b(), clearance=f(), self_clearance=f(), bound=f(T),
-                   bound_checks=f(n_checks), max_bound=f(), violation=f(), feasible=b())  # fmt: skip
+        return cls(
+            limits_ok=b(), clearance=f(), self_clearance=f(), bound=f(T),
+            bound_checks=f(n_checks), max_bound=f(), violation=f(), feasible=b(),
+        )  # fmt: skip
 
 
 @jax.tree_util.register_dataclass
