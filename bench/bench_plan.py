@@ -11,7 +11,7 @@ The Python loop optimises the batched run's own seeds, one start per call (the s
 program at n_starts = 1). The sharded row runs the reference step in a subprocess with
 the 2 cores exposed as 2 host devices
 (``XLA_FLAGS=--xla_force_host_platform_device_count=2``). Two more rows run the reference
-and the default in subprocesses with XLA:CPU's multi-output fusion off
+and the default in subprocesses with XLA:CPU's multi-output fusion and loop unrolling off
 (``iamp_jax.PLANNING_XLA_FLAGS``, the setting of ``iamp demo`` and ``iamp reproduce``).
 Run: python bench/bench_plan.py [--starts 32] [--json FILE]
 """
@@ -170,15 +170,16 @@ def run(starts: int = 32, out: str | None = None):
         )
     )
     rows.append(_sharded(starts, 2))
-    # XLA:CPU's multi-output fusion off (``iamp_jax._xla``, what ``iamp demo`` and
-    # ``iamp reproduce`` use): a process-wide setting, so each in its own process
+    # XLA:CPU's multi-output fusion and loop unrolling off (``iamp_jax._xla``, what
+    # ``iamp demo`` and ``iamp reproduce`` use): a process-wide setting, so each in its
+    # own process
     for impl, config in (
         (f"reference, {starts} starts", f"PlannerConfig(n_waypoints=24, n_starts={starts}, "
          f"n_iters=100, **{PLAIN!r})"),
         ("default", "PlannerConfig(n_waypoints=24)"),
     ):  # fmt: skip
         rows.append(
-            _subprocess(f"{impl}, multi-output fusion off", config, iamp.PLANNING_XLA_FLAGS)
+            _subprocess(f"{impl}, fusion and unrolling off", config, iamp.PLANNING_XLA_FLAGS)
         )
     for row in rows:
         if "run_ms" in row:

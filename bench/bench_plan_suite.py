@@ -19,8 +19,8 @@ human means (surface gap), and the iterations run.
 The reference is the quality reference of issue 7/8: 32 starts, 100 plain Adam
 iterations. Targets on 2 cores: success within 2 points and smoothness within 5 % of
 the reference, at p50 <= 50 ms and p99 <= 100 ms, compile <= 10 s. One more row runs the
-default in a subprocess with XLA:CPU's multi-output fusion off (``iamp_jax._xla``, the
-setting of ``iamp demo`` and ``iamp reproduce``).
+default in a subprocess with XLA:CPU's multi-output fusion and loop unrolling off
+(``iamp_jax._xla``, the setting of ``iamp demo`` and ``iamp reproduce``).
 
 Run: python bench/bench_plan_suite.py [--problems 10] [--json FILE]
 """
@@ -145,10 +145,11 @@ def straight_line(suite):
 def run(n: int = 10, out: str | None = None):
     suite = problems(n)
     results = {name: solve(cfg, suite) for name, cfg in CONFIGS.items()}
-    # XLA:CPU's multi-output fusion off, as ``iamp demo`` and ``iamp reproduce`` run
-    # (``iamp_jax._xla``): a process-wide setting, so in a process of its own
+    # XLA:CPU's multi-output fusion and loop unrolling off, as ``iamp demo`` and
+    # ``iamp reproduce`` run (``iamp_jax._xla``): a process-wide setting, so in a process
+    # of its own
     default = next(k for k in CONFIGS if k.startswith("default:"))
-    results["default, XLA:CPU multi-output fusion off"] = solve_with_flags(
+    results["default, XLA:CPU fusion and unrolling off"] = solve_with_flags(
         default, n, iamp.PLANNING_XLA_FLAGS
     )
     results["baseline: the straight line, verified (no optimisation)"] = straight_line(suite)
