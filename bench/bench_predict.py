@@ -261,6 +261,7 @@ def run(quick: bool = False, out: str | None = None):
     calib += [] if quick else [calibration_across_subjects("2x4")]
     report("predict_calibration", calib,
            None if out is None else out.replace(".json", "_calibration.json"))  # fmt: skip
+    jax.clear_caches()  # drop the programs of the tables above (each holds memory mappings)
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
     if quick:
         real.append(synthetic_first_third(10, n_folds=1))

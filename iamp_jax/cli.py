@@ -70,20 +70,34 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _bench(names: list[str]) -> int:
-    bench_dir = Path(__file__).resolve().parents[1] / "bench"
+def _bench(names: list[str], bench_dir: Path | None = None, known=_BENCHES) -> int:
+    """Run each benchmark in a process of its own, one after the other.
+
+    A process per benchmark keeps one benchmark's heap, threads and compiled programs out
+    of the next one's timings, and keeps the count of memory mappings down: every compiled
+    XLA:CPU program holds some, and all of bench/ in one process ran into the kernel's
+    limit (``vm.max_map_count``, 65530) and crashed in LLVM. Exit status: 0, or the
+    first failing benchmark's.
+    """
+    import subprocess
+
+    bench_dir = bench_dir or Path(__file__).resolve().parents[1] / "bench"
     if not (bench_dir / "_common.py").exists():
         print("iamp bench needs a source checkout (the bench/ folder).", file=sys.stderr)
         return 2
-    sys.path.insert(0, str(bench_dir))
-    import importlib
-
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        print(f"unknown benchmark {unknown[0]!r}; choose from {' '.join(known)}", file=sys.stderr)
+        return 2
+    rc = 0
     for name in names:
-        if name not in _BENCHES:
-            print(f"unknown benchmark {name!r}; choose from {' '.join(_BENCHES)}", file=sys.stderr)
-            return 2
-        importlib.import_module(f"bench_{name}").run()
-    return 0
+        code = f"import sys; sys.path.insert(0, {str(bench_dir)!r}); import bench_{name}"
+        code += f"; bench_{name}.run()"
+        out = subprocess.run([sys.executable, "-c", code], cwd=bench_dir)
+        if out.returncode:
+            print(f"benchmark {name} failed (exit {out.returncode})", file=sys.stderr)
+            rc = rc or (out.returncode if out.returncode > 0 else 1)
+    return rc
 
 
 def _reproduce(args) -> int:

@@ -108,6 +108,30 @@ def test_cli_version_and_help():
     assert "demo" in out.stdout and "bench" in out.stdout
 
 
+def test_bench_runs_each_benchmark_in_its_own_process(tmp_path, capsys):
+    """``iamp bench`` starts a process per benchmark (all of bench/ in one process ran out
+    of memory mappings), goes on after a failure and returns the failure's status."""
+    from iamp_jax.cli import _bench
+
+    (tmp_path / "_common.py").write_text("")
+    record = tmp_path / "pids.txt"
+    for name, body in (("a", "pass"), ("b", "raise SystemExit(3)"), ("c", "pass")):
+        (tmp_path / f"bench_{name}.py").write_text(
+            "import os\n"
+            "def run():\n"
+            f"    open({str(record)!r}, 'a').write(f'{name} {{os.getpid()}}\\n')\n"
+            f"    {body}\n"
+        )
+    assert _bench(["a", "b", "c"], bench_dir=tmp_path, known=("a", "b", "c")) == 3
+    runs = [line.split() for line in record.read_text().splitlines()]
+    assert [n for n, _ in runs] == ["a", "b", "c"]
+    pids = {int(p) for _, p in runs}
+    assert len(pids) == 3 and os.getpid() not in pids
+    assert "benchmark b failed (exit 3)" in capsys.readouterr().err
+    assert _bench(["nope"], bench_dir=tmp_path, known=("a",)) == 2
+    assert "unknown benchmark 'nope'" in capsys.readouterr().err
+
+
 def test_reproduce_rejects_unknown_rows(capsys):
     """The rows themselves run end to end in CI (``iamp reproduce table1 --quick`` and
     ``table2 --quick``, checked by ``.ci/check_reproduce.py``)."""
