@@ -54,6 +54,29 @@ def pytest_unconfigure(config):
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 
+# Every compiled XLA:CPU program holds memory mappings (a planner program about 1,800), and
+# a process that passes the kernel's limit (vm.max_map_count, 65530 by default) crashes in
+# LLVM ("Cannot allocate memory", then a segfault). A worker of the default run held
+# 18-20k mappings after 220 tests (2026-12-21), so between modules a worker over the
+# threshold drops JAX's compiled programs; the next module recompiles what it uses.
+_MAPS_LIMIT = int(os.environ.get("IAMP_TEST_MAPS_LIMIT", "40000"))
+
+
+def _n_maps() -> int:
+    try:
+        with open("/proc/self/maps") as f:
+            return sum(1 for _ in f)
+    except OSError:  # no procfs
+        return 0
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    yield
+    if _n_maps() > _MAPS_LIMIT:
+        jax.clear_caches()
+
+
 def shared_data_dir() -> Path | None:
     """The project's shared data folder (beside the checkout), if present."""
     for cand in (REPO.parent / "shared" / "data", REPO / "shared" / "data"):
