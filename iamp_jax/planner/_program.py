@@ -195,8 +195,7 @@ def _optimise(prob: PlanningProblem, factors, x0, tuning, *, config: PlannerConf
     K, T = x0.shape[0], x0.shape[1] + 2
     checks = Verification.zeros((K,), T, config.n_checks, x0.dtype)
     out = (jnp.zeros((K, T) + x0.shape[2:], x0.dtype), jnp.zeros((K,), x0.dtype), checks)
-    fill = lambda a: jnp.broadcast_to(zero.astype(a.dtype), a.shape)  # noqa: E731
-    out = jax.tree_util.tree_map(fill, out)
+    out = jax.tree_util.tree_map(vary, out)
     # the first block's previous cost: -inf counts it as settled (``check_first_block``)
     first = jnp.where(tuning.check_first_block, -jnp.inf, jnp.inf)
 
