@@ -1,7 +1,7 @@
 """Command-line interface.
 
 - ``iamp demo [--quick] [--out DIR] [--model MODEL]``: the main job (``_demo``).
-- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--position] [--json FILE]``:
+- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--position] [--no-blind] [--json FILE]``:
   the paper's tables, ours beside theirs.
 - ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
@@ -50,6 +50,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=int, help="episodes per row and arm")
     r.add_argument("--rows", nargs="*", help="only these rows (scenario names)")
     r.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    r.add_argument(
+        "--no-blind",
+        action="store_true",
+        help="skip the straight-line baseline (a robot that ignores the person) beside each row",
+    )
     r.add_argument(
         "--position", action="store_true",
         help="execute with MuJoCo position actuators instead of kinematic playback",
@@ -115,6 +120,8 @@ def _reproduce(args) -> int:
         cfg = dataclasses.replace(cfg, seeds=args.seeds)
     if args.position:
         cfg = dataclasses.replace(cfg, execution="position")
+    if args.no_blind:
+        cfg = dataclasses.replace(cfg, blind=False)
     out = sim.reproduce(rows, cfg)
     print(sim.format_table(out))
     if args.json:

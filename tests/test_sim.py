@@ -57,6 +57,29 @@ def test_blocking_person_reaches_while_the_robot_delivers():
     assert p.done_actions == [0]  # and reach at once when the robot delivers another one
 
 
+def test_blocking_person_reaches_into_the_robots_path():
+    """Paper VII.B: the person reaches for a delivered can "blocking the robot's initially
+    planned trajectory": once the robot's flange is near its destination, for the can
+    nearest it, with the hand passing above that destination at mid-reach."""
+    p = _person("blocking", order="(0,1)->(2,3)")
+    goal = p.targets[2]  # the robot delivers object 2; objects 0 and 1 are there
+    kw = dict(delivered={0, 1}, robot_delivering=True, robot_goal=goal)
+    p.advance(5.0, robot_at=goal + [0.0, 0.5, 0.3], **kw)
+    assert p.done_actions == []  # the robot is still 50 cm away: they hold off
+    p.advance(5.5, robot_at=goal + [0.0, 0.1, 0.3], **kw)
+    assert p.done_actions == [1]  # object 1 lies 12 cm from the destination, 0 lies 24 cm
+    via = goal + [0.0, 0.0, p.block_height]
+    hands = np.concatenate([np.asarray(p._hands["right"]), np.asarray(p._hands["left"])])
+    assert np.linalg.norm(hands - via, axis=1).min() < 0.01
+    # and the hand still ends at the object it takes
+    assert np.linalg.norm(hands - (p.targets[1] + [0, 0, 0.03]), axis=1).min() < 0.01
+    # a normal reach keeps the demonstrations' low path
+    q = _person("normal", order="(0,1)->(2,3)")
+    q.advance(30.0, **kw, robot_at=goal + [0.0, 0.1, 0.3])
+    low = np.concatenate([np.asarray(q._hands["right"]), np.asarray(q._hands["left"])])
+    assert low[:, 2].max() < 0.15 < hands[:, 2].max()
+
+
 def test_waving_person_moves_the_hands_while_waiting():
     wave, calm = _person("waving"), _person("normal")
     for p in (wave, calm):
@@ -202,6 +225,18 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
         assert d["released_s"] < d["delivered_s"] < d["grasped_s"]
         moved = np.linalg.norm(flange(d["delivered_s"]) - flange(d["released_s"]))
         assert 0.14 <= moved <= 0.2, moved
+
+
+def test_closed_loop_that_ignores_the_person_is_the_straight_line_baseline(trained):
+    """``avoid=False``: every plan sees no one (bound 0, status ok), with the same compiled
+    programs, while MuJoCo still measures contacts and distance to the real person."""
+    ep = _episode(trained, seed=1, prediction=False, avoid=False, max_time=12.0)
+    m = ep.metrics
+    planned = [s for s in ep.steps if s["status"] is not None]
+    assert m["compiles"] == 0 and len(planned) > 5
+    assert all(s["status"] == 0 and s["bound"] == 0.0 for s in planned)
+    assert m["ok_fraction"] == 1.0 and m["escapes"] == 0 and m["yields"] == 0
+    assert np.isfinite(m["min_distance_m"]) and np.isfinite(m["smoothness"])
 
 
 def test_closed_loop_with_position_control(trained):

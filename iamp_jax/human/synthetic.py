@@ -317,11 +317,14 @@ def _progress(n, warp=0.0, pause=None):
     return _min_jerk(tau)
 
 
-def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None):
-    """n frames of a minimum-jerk move with a vertical lift and a lateral bump."""
+def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None, via=None):
+    """n frames of a minimum-jerk move with a vertical lift and a lateral bump, or through
+    ``via`` (3,) at mid-course instead."""
     s = _progress(n, warp, pause)[:, None]
     bump = 4 * s * (1 - s)  # 0 at the ends, 1 at mid-course
     d = p1 - p0
+    if via is not None:
+        return p0 + s * d + bump * (np.asarray(via, np.float64) - 0.5 * (p0 + p1))
     side = np.array([-d[1], d[0], 0.0])
     side = side / (np.linalg.norm(side) + 1e-12)
     return p0 + s * d + bump * (lift * np.array([0.0, 0.0, 1.0]) + lateral * side)
@@ -449,7 +452,9 @@ def rest_positions(subject: dict, config: TableTaskConfig) -> dict[str, np.ndarr
     return {s: p + subject["rest_offset"][s] for s, p in rest.items()}
 
 
-def action_motion(rng, subject: dict, config: TableTaskConfig, rest, target, lead_in=True):
+def action_motion(
+    rng, subject: dict, config: TableTaskConfig, rest, target, lead_in=True, reach_via=None
+):
     """One ``Take`` action's hand motion at ``config.fps``: idle, reach, grasp, carry back.
 
     The hand is chosen by the subject's handedness rule; the other hand idles. Shared by
@@ -463,6 +468,10 @@ def action_motion(rng, subject: dict, config: TableTaskConfig, rest, target, lea
       target: (3,) hand position at the grasp, m.
       lead_in: start with the idle before the reach (False: reach at once, drawing no
         idle; the closed loop's "blocking" person).
+      reach_via: (3,) a point the reach passes through at mid-course, m, instead of its
+        drawn lift and lateral bump (the closed loop's blocking person puts the hand
+        into the robot's path). The draws are made either way, so the rest of the
+        motion is the same.
 
     Returns:
       ``(side, hand (n, 3), other (n, 3), phases)``: the moving hand's name, both hands'
@@ -492,7 +501,7 @@ def action_motion(rng, subject: dict, config: TableTaskConfig, rest, target, lea
         n_total = n_reach + extra
         pause = (at, extra / n_total, depth, _RAMP_S * fps / n_total)
         n_reach = n_total
-    seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause))
+    seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause, reach_via))
     seq.append(idle_motion(target, nframes(config.grasp_dwell, speed), rng, amp=0.002))
     seq.append(
         _move(

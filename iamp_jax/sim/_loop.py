@@ -109,6 +109,12 @@ class LoopConfig:
     """Confidence level: the plan's collision bound stays <= 1 - delta."""
     prediction: bool = True
     """False: the "no prediction" baseline (the current sensed pose only)."""
+    avoid: bool = True
+    """False: the robot plans as if no one were there (the person's spheres get weight 0,
+    whatever ``prediction`` says): the straight-line baseline. Its smoothness is what the
+    task costs with nothing to avoid, and its contacts and closest approach show how
+    often, and how far, the person comes into the robot's path; where it never touches the
+    person there is nothing for prediction to anticipate."""
     planner: planner.PlannerConfig = field(
         default_factory=lambda: planner.PlannerConfig(
             n_waypoints=16,
@@ -556,6 +562,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         qds = np.stack([track.velocity(x) for x in phys]) if position else None
         flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))
         delivering = phase is not None and phase.get("what") == "place"
+        goal = ws.targets[ids.index(phase["obj"])] if delivering else None
         for n, tau in enumerate(phys):
             for ev in [e for e in events if e[0] <= tau + 1e-9]:
                 events.remove(ev)
@@ -569,7 +576,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 if a not in delivered and np.linalg.norm(flanges[n] - at) >= cfg.clear_m - 1e-9:
                     delivered.add(a)
                     handover[a]["delivered_s"] = float(tau)
-            person.advance(tau, delivered, robot_delivering=delivering)
+            person.advance(
+                tau, delivered, robot_delivering=delivering, robot_goal=goal, robot_at=flanges[n]
+            )
             while (k_sensed + 1) / fps <= tau + 1e-9:
                 k_sensed += 1
                 o, v = sensor.sense(person.frame_pose(k_sensed))
@@ -749,7 +758,8 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
 
     Runs the predictor's online path for every progress state, the planner, braking,
     ``verify`` and the straight line for the human obstacles the arm plans against (the
-    held pose; with ``config.prediction`` also the prediction's mixture), and the flange
+    held pose; with ``config.prediction`` and ``config.avoid`` also the prediction's
+    mixture), and the flange
     positions. Returns the seconds it took.
     """
     t0 = time.perf_counter()
@@ -765,7 +775,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     A = len(ws.task.ids)
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
     obstacles = [held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
-    if config.prediction:
+    if config.prediction and config.avoid:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
     cv_forecast(obs[None].astype(np.float32), n_f, fps)
     q = np.asarray(ws.q_home)

@@ -5,6 +5,7 @@ and the small tests of the sensed window (gaps, rest, which actions can be under
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -57,7 +58,8 @@ def human_obstacle(
     ``rel_times`` (T,) s after that frame (``spheres``), unless the task says the person
     can only be waiting (``LoopConfig.task_aware``: nothing in ``delivered`` left to
     take, and at rest), when it holds the current pose as the no-prediction arm always
-    does (``held_pose``; ``ja, jb, u, radii`` place the skeleton's spheres). The record
+    does (``held_pose``; ``ja, jb, u, radii`` place the skeleton's spheres). Without
+    ``cfg.avoid`` the held pose gets weight 0: the plan sees no one. The record
     (None when a joint was untracked over the whole window) holds the mixture's mean and
     sd, constant velocity and the held pose over the n_f frames, for the MHD figures."""
     t0 = time.perf_counter()
@@ -74,7 +76,7 @@ def human_obstacle(
         pose = last[-1] if last is not None else person.frame_pose(0)
         age = n_p / fps
         hs = held_pose(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
-        return hs, 1e3 * (time.perf_counter() - t0), None
+        return _as_seen(hs, cfg), 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
     available = available_actions(person.ids, delivered, progress) if cfg.task_aware else None
     waiting = False
@@ -83,13 +85,11 @@ def human_obstacle(
         waiting = at_rest(filled if recent is None else recent, cfg.rest_m)
     use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
-    if cfg.prediction and waiting:  # nothing the person could take: they wait
-        hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
-    elif cfg.prediction:
+    if cfg.prediction and cfg.avoid and not waiting:
         hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
-    else:
+    else:  # no prediction, or nothing the person could take (they wait), or no avoidance
         hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
-    hs = jax.block_until_ready(hs)
+    hs = jax.block_until_ready(_as_seen(hs, cfg))
     ms = 1e3 * (time.perf_counter() - t0)
     proba = np.asarray(pred.action_proba)[:, None, None, None]
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
@@ -99,6 +99,12 @@ def human_obstacle(
     record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
                   hold=filled[-1], waiting=bool(waiting))  # fmt: skip
     return hs, ms, record
+
+
+def _as_seen(hs, cfg):
+    """The obstacle as the plan sees it: without ``cfg.avoid`` (the straight-line
+    baseline) no one, the same shapes with weight 0 (so nothing recompiles)."""
+    return hs if cfg.avoid else dataclasses.replace(hs, weights=jnp.zeros_like(hs.weights))
 
 
 def fill_gaps(obs, valid):

@@ -11,9 +11,14 @@ what to do next from what is on the table now:
   actions whose objects are there, they pick by their personal preference (softmax of
   their priorities, as ``TaskOrder.sample``); with none there, they wait at rest in steps
   of ``wait_s`` and the waiting time is recorded;
-- ``behaviour="blocking"`` (paper VII.B): with a delivered object ready, they hold off
-  until the robot starts moving to deliver another one, then reach at once (no idle
-  lead-in), so that their arm crosses the robot's delivery path;
+- ``behaviour="blocking"`` (paper VII.B: the person "intentionally starts moving his arm
+  to a soda can at a target location, blocking the robot's initially planned
+  trajectory, when the robot is delivering another can"): with a delivered object ready,
+  they hold off until the robot, delivering another one, comes within ``block_within``
+  of its destination, then reach at once (no idle lead-in) for the delivered object
+  nearest that destination, through the robot's path: at mid-reach the hand passes
+  ``block_height`` m above the destination, under the robot's flange (it places from
+  30 cm above the table);
 - ``behaviour="waving"`` (Table II): while they wait they wave both hands over the table
   in front of them (a 0.5 Hz lateral sweep, +-15 cm, 10-25 cm forward).
 
@@ -45,6 +50,13 @@ class SimulatedPerson:
       behaviour: "normal", "blocking" or "waving" (module docstring).
       wait_s: re-check period while waiting for a delivery, s.
       seed: random seed of the motion draws.
+      block_height: height of the blocking reach's mid-course point above the robot's
+        destination, m.
+      block_within: the blocking person reaches once the robot's flange is this close
+        to its destination (horizontally), m. Reaching as the robot set off, with the
+        demonstrations' 4-8 cm lift, the reach was over before the robot came near: a
+        robot that ignored the person came no closer than 6-14 cm to them ("moving
+        cans", seeds 0 and 1); reaching from 30 cm out with a 25 cm lift, 2.9-4.9 cm.
     """
 
     def __init__(
@@ -55,6 +67,8 @@ class SimulatedPerson:
         behaviour: str = "normal",
         wait_s: float = 0.2,
         seed: int = 0,
+        block_height: float = 0.2,
+        block_within: float = 0.30,
     ):
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS}, got {behaviour!r}.")
@@ -69,6 +83,7 @@ class SimulatedPerson:
         self.targets = synthetic.arrangement_positions(task)
         """(A, 3) where the robot delivers each object (the arrangement), m."""
         self.rest = synthetic.rest_positions(subject, task)
+        self.block_height, self.block_within = float(block_height), float(block_within)
         self._rng = np.random.default_rng(seed)
         self._wait_frames = max(1, int(round(wait_s * self.fps)))
         self._hands = {"right": [], "left": []}
@@ -89,20 +104,30 @@ class SimulatedPerson:
     def n_frames(self) -> int:
         return len(self._labels)
 
-    def advance(self, t: float, delivered, robot_delivering: bool = False) -> None:
+    def advance(
+        self, t: float, delivered, robot_delivering: bool = False, robot_goal=None, robot_at=None
+    ):
         """Generate the motion up to time ``t`` (s), deciding at each action boundary.
 
         Args:
           t: time to cover, s.
           delivered: object ids the robot has delivered to their targets so far.
           robot_delivering: the robot is moving to deliver an object now.
+          robot_goal: (3,) the table point it delivers that object to, m; the blocking
+            person reaches for the delivered object nearest it (None: by preference).
+          robot_at: (3,) the robot's flange now, m (None: the blocking person reaches as
+            soon as the robot sets off).
         """
         delivered = set(int(i) for i in delivered)
+        goal = None if robot_goal is None else np.asarray(robot_goal, np.float64)
+        if robot_delivering and goal is not None and robot_at is not None:
+            far = np.linalg.norm(np.asarray(robot_at, np.float64)[:2] - goal[:2])
+            robot_delivering = bool(far <= self.block_within)
         need = int(np.floor(t * self.fps)) + 2  # frames k with k / fps <= t, plus one
         while self.n_frames < need:
-            self._decide(delivered, robot_delivering)
+            self._decide(delivered, robot_delivering, goal)
 
-    def _decide(self, delivered, robot_delivering):
+    def _decide(self, delivered, robot_delivering, goal=None):
         done = [i for i in self.done_actions]
         options = [a for a in self.order.allowed_next(done) if a in delivered]
         if not self.order.allowed_next(done):
@@ -117,8 +142,14 @@ class SimulatedPerson:
         if not options:
             self._idle(self._wait_frames, waiting=True)
             return
-        pick = self._choose(options)
-        self._take(pick, lead_in=self.behaviour != "blocking" or len(delivered) == len(self.ids))
+        block = self.behaviour == "blocking" and robot_delivering
+        if block and goal is not None:  # into the robot's path, on purpose
+            near = [np.linalg.norm(self.targets[self.ids.index(a)][:2] - goal[:2]) for a in options]
+            pick = options[int(np.argmin(near))]
+        else:
+            pick = self._choose(options)
+        via = None if goal is None or not block else goal + [0.0, 0.0, self.block_height]
+        self._take(pick, lead_in=not block, via=via)
 
     def _choose(self, options):
         if len(options) == 1:
@@ -173,12 +204,13 @@ class SimulatedPerson:
             out[side] = (path + synthetic.idle_motion(np.zeros(3), n, self._rng)).tolist()
         self._append(out["right"], out["left"], -1)
 
-    def _take(self, obj, lead_in=True):
+    def _take(self, obj, lead_in=True, via=None):
         a = self.ids.index(obj)
         target = self.targets[a] + np.array([0.0, 0.0, 0.03])
         side, hand, other, (reach, grasp, carry) = synthetic.action_motion(
-            self._rng, self.subject, self.task, self.rest, target, lead_in=lead_in
-        )
+            self._rng, self.subject, self.task, self.rest, target, lead_in=lead_in,
+            reach_via=via,
+        )  # fmt: skip
         right, left = (hand, other) if side == "right" else (other, hand)
         k0 = self._append(list(right), list(left), a)
         self._events.append((k0 + carry, "grasp", obj))

@@ -65,6 +65,11 @@ class ReproduceConfig:
     loop: LoopConfig = dataclasses.field(default_factory=LoopConfig)
     contacts: bool = True
     """Ground truth from MuJoCo (False: no scene, no contact figures)."""
+    blind: bool = True
+    """Also run each seed with a robot that ignores the person (``LoopConfig(avoid=False)``,
+    the straight-line baseline, arm ``"blind"``): what the task costs with nothing to
+    avoid, and how often the person comes into the robot's path. Its episodes plan no
+    human term (a few seconds each); its fetch delays do not train the task policy."""
     execution: str = "kinematic"
     """How the robot executes its track: "kinematic" playback or MuJoCo "position"
     actuators (``Scene.build(mode=...)``)."""
@@ -183,14 +188,15 @@ def run_scenario(
     scene = build_scene(ws, mode=config.execution) if config.contacts else None
     loop = dataclasses.replace(config.loop, delta=sc.delta)
     order = sc.task_order
-    arms: dict = {"pred": [], "nopred": []}
+    arms: dict = {"pred": [], "nopred": []} | ({"blind": []} if config.blind else {})
     for seed in range(config.seeds):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed, name=f"sim{seed}")
-        for arm, use in (("pred", True), ("nopred", False)):
+        for arm in arms:
+            use = arm == "pred"
             ep = run_episode(
                 ws, pred, order, subject=subject, scene=scene, choose=policy_chooser(table),
-                behaviour=sc.behaviour, config=dataclasses.replace(loop, prediction=use),
-                seed=seed,
+                behaviour=sc.behaviour, seed=seed,
+                config=dataclasses.replace(loop, prediction=use, avoid=arm != "blind"),
             )  # fmt: skip
             arms[arm].append(ep.metrics)
             if use:
@@ -220,11 +226,12 @@ def summarize(runs: list[dict]) -> dict:
 
 def table_row(sc: Scenario, arms: dict, **extra) -> dict:
     """One JSON-ready table row: the scenario, the paper's figures and ``summarize`` of
-    each arm's episodes (``arms = {"pred": [...], "nopred": [...]}``)."""
+    each arm's episodes (``arms = {"pred": [...], "nopred": [...]}``, and ``"blind"``
+    where it ran)."""
     return dict(
         name=sc.name, group=sc.group, arrangement=sc.arrangement, order=sc.order,
         delta=sc.delta, robot=sc.robot, behaviour=sc.behaviour, paper=sc.paper,
-        pred=summarize(arms["pred"]), nopred=summarize(arms["nopred"]), **extra,
+        **{arm: summarize(runs) for arm, runs in arms.items()}, **extra,
     )  # fmt: skip
 
 
@@ -239,7 +246,8 @@ def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool =
 
     config = config or ReproduceConfig()
     scenarios = list(scenarios)
-    bar = tqdm(total=len(scenarios) * config.seeds * 2, desc="reproduce", unit="episode",
+    arms = 3 if config.blind else 2
+    bar = tqdm(total=len(scenarios) * config.seeds * arms, desc="reproduce", unit="episode",
                disable=not progress)  # fmt: skip
     rows, trained = [], {}
     for sc in scenarios:
@@ -256,23 +264,30 @@ def _fmt(x, spec=".2f"):
 
 
 def format_table(rows: list) -> str:
-    """Our figures beside the paper's, one line per row (means over seeds)."""
+    """Our figures beside the paper's, one line per row (means over seeds). Where the
+    rows hold the straight-line baseline (``"blind"``), its smoothness and contacts
+    follow ("none": the robot that ignores the person)."""
+    blind = all("blind" in r for r in rows) and bool(rows)
     head = (
         f"{'scenario':<14}{'order':<28}{'delta':>6} | {'pred ms':>8}{'paper':>7} | "
         f"{'MHD cm':>7}{'CV':>6}{'paper':>7} | {'smooth NoPred':>13}{'Pred':>7}"
-        f"{'paper':>13} | {'contacts P/N':>12} | {'done s':>7}{'delay':>6}"
+        f"{'paper':>13}{'none' if blind else '':>{7 if blind else 0}} | "
+        f"{'contacts P/N/none' if blind else 'contacts P/N':>17} | {'done s':>7}{'delay':>6}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         p, n, pp = r["pred"], r["nopred"], r["paper"]
+        arms = (p, n, r["blind"]) if blind else (p, n)
+        contacts = " / ".join(_fmt(a["contacts"]["mean"], ".1f") for a in arms)
+        none = f"{_fmt(r['blind']['smoothness']['mean']):>7}" if blind else ""
         lines.append(
             f"{r['name']:<14}{r['order']:<28}{r['delta']:>6.2f} | "
             f"{_fmt(p['predict_ms_p50']['mean']):>8}{_fmt(pp.get('predict_ms'), '.1f'):>7} | "
             f"{_fmt(p['mhd_cm']['mean'], '.1f'):>7}{_fmt(p['mhd_cv_cm']['mean'], '.1f'):>6}"
             f"{_fmt(pp.get('mhd_cm'), '.1f'):>7} | "
             f"{_fmt(n['smoothness']['mean']):>13}{_fmt(p['smoothness']['mean']):>7}"
-            f"{_fmt(pp.get('smooth_nopred')) + ' / ' + _fmt(pp.get('smooth_pred')):>13} | "
-            f"{_fmt(p['contacts']['mean'], '.1f') + ' / ' + _fmt(n['contacts']['mean'], '.1f'):>12}"
+            f"{_fmt(pp.get('smooth_nopred')) + ' / ' + _fmt(pp.get('smooth_pred')):>13}{none} | "
+            f"{contacts:>17}"
             f" | {_fmt(p['completion_s']['mean'], '.1f'):>7}{_fmt(p['delay_s']['mean'], '.1f'):>6}"
         )
     return "\n".join(lines)
