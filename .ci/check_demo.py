@@ -11,7 +11,7 @@ res = json.load(open(sys.argv[1]))
 folder = pathlib.Path(sys.argv[2])
 row = res["scenario"]
 assert row["name"] == "1x4" and row["paper"]["smooth_pred"] == 1.08, row["name"]
-for arm in ("pred", "nopred"):
+for arm in ("pred", "nopred", "blind"):
     assert row[arm]["compiles"]["mean"] == 0, (arm, "compiled in the loop")
 assert math.isfinite(row["pred"]["plan_ms_p50"]["mean"]), "the prediction arm never planned"
 for name in ("results.json", "prediction.png", "bound.png", "accelerations.png"):

@@ -166,12 +166,14 @@ def run_demo(
     scene = sim.build_scene(ws)
     order = sc.task_order
     choose = sim.policy_chooser(table)
-    runs = {"pred": [], "nopred": []}
+    runs = {"pred": [], "nopred": []} | ({"blind": []} if cfg.blind else {})
     episodes = {}
     for s in range(cfg.seeds):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
-        for arm, use in (("pred", True), ("nopred", False)):
-            loop = dataclasses.replace(cfg.loop, delta=sc.delta, prediction=use)
+        for arm in runs:  # with prediction, the current pose only, and ignoring the person
+            loop = dataclasses.replace(
+                cfg.loop, delta=sc.delta, prediction=arm == "pred", avoid=arm != "blind"
+            )
             ep = sim.run_episode(ws, pred, order, subject=subject, scene=scene, choose=choose,
                                  config=loop, seed=seed + s)  # fmt: skip
             runs[arm].append(ep.metrics)
@@ -194,10 +196,11 @@ def run_demo(
     print("\niamp-jax closed loop, Table I row 1x4 (ours: mean over seeds; paper beside)")
     print(sim.format_table([row]))
     p, n = row["pred"], row["nopred"]
+    blind = f"; ignoring the person: {row['blind']['contacts']['mean']:.1f}" if cfg.blind else ""
     print(
         f"\nwith prediction: {p['ok_fraction']['mean']:.0%} of steps planned ok, min robot-human "
         f"distance {p['min_distance_m']['mean']:.3f} m, {p['contacts']['mean']:.1f} contacts "
-        f"(current pose only: {n['contacts']['mean']:.1f}); plan p50 "
+        f"(current pose only: {n['contacts']['mean']:.1f}{blind}); plan p50 "
         f"{p['plan_ms_p50']['mean']:.0f} ms; loop {p['realtime_factor']['mean']:.1f}x real time"
     )
     how = f"loaded from {model}" if model else f"trained in {train_s:.0f} s"
