@@ -759,8 +759,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     Runs the predictor's online path for every progress state, the planner, braking,
     ``verify`` and the straight line for the human obstacles the arm plans against (the
     held pose; with ``config.prediction`` and ``config.avoid`` also the prediction's
-    mixture), and the flange
-    positions. Returns the seconds it took.
+    mixture), and the flange positions. Returns the seconds it took.
     """
     t0 = time.perf_counter()
     spheres = spheres or spheres_fn(KINECT_UPPER_10)

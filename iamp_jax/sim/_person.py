@@ -72,6 +72,8 @@ class SimulatedPerson:
     ):
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS}, got {behaviour!r}.")
+        if not block_within > 0:
+            raise ValueError(f"block_within must be > 0 m, got {block_within}.")
         if set(order.actions) != set(task.ids):
             raise ValueError(
                 f"the task order uses objects {sorted(order.actions)} but the arrangement "
