@@ -166,14 +166,12 @@ def run_demo(
     scene = sim.build_scene(ws)
     order = sc.task_order
     choose = sim.policy_chooser(table)
-    runs = {"pred": [], "nopred": []} | ({"blind": []} if cfg.blind else {})
+    runs = {arm: [] for arm in cfg.arms}
     episodes = {}
     for s in range(cfg.seeds):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
         for arm in runs:  # with prediction, the current pose only, and ignoring the person
-            loop = dataclasses.replace(
-                cfg.loop, delta=sc.delta, prediction=arm == "pred", avoid=arm != "blind"
-            )
+            loop = sim.arm_loop(dataclasses.replace(cfg.loop, delta=sc.delta), arm)
             ep = sim.run_episode(ws, pred, order, subject=subject, scene=scene, choose=choose,
                                  config=loop, seed=seed + s)  # fmt: skip
             runs[arm].append(ep.metrics)

@@ -80,6 +80,16 @@ def test_blocking_person_reaches_into_the_robots_path():
     assert low[:, 2].max() < 0.15 < hands[:, 2].max()
 
 
+def test_bad_blocking_settings_and_arms_are_refused():
+    with pytest.raises(ValueError, match="block_within must be > 0"):
+        sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, block_within=0)
+    with pytest.raises(ValueError, match="arm must be 'pred', 'nopred' or 'blind'"):
+        sim.arm_loop(sim.LoopConfig(), "none")
+    loop = sim.arm_loop(sim.LoopConfig(), "blind")
+    assert not loop.avoid and not loop.prediction
+    assert sim.ReproduceConfig(blind=False).arms == ("pred", "nopred")
+
+
 def test_waving_person_moves_the_hands_while_waiting():
     wave, calm = _person("waving"), _person("normal")
     for p in (wave, calm):

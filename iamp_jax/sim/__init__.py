@@ -14,6 +14,7 @@ from ._render import check_offscreen as check_offscreen
 from ._render import offscreen_backend as offscreen_backend
 from ._render import write_gif as write_gif
 from ._reproduce import ReproduceConfig as ReproduceConfig
+from ._reproduce import arm_loop as arm_loop
 from ._reproduce import format_table as format_table
 from ._reproduce import policy_chooser as policy_chooser
 from ._reproduce import reproduce as reproduce
@@ -57,6 +58,7 @@ __all__: list[str] = [
     "SCENARIOS",
     "scenario",
     "ReproduceConfig",
+    "arm_loop",
     "reproduce",
     "run_scenario",
     "train_predictor",

@@ -39,6 +39,7 @@ __all__ = [
     "policy_chooser",
     "summarize",
     "table_row",
+    "arm_loop",
 ]
 
 _METRICS = (
@@ -73,6 +74,11 @@ class ReproduceConfig:
     execution: str = "kinematic"
     """How the robot executes its track: "kinematic" playback or MuJoCo "position"
     actuators (``Scene.build(mode=...)``)."""
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        """The arms every seed runs: "pred", "nopred" and, with ``blind``, "blind"."""
+        return ("pred", "nopred") + (("blind",) if self.blind else ())
 
     def __post_init__(self):
         if self.execution not in ("kinematic", "position"):
@@ -155,6 +161,14 @@ def train_policy(sc: Scenario, db, config: ReproduceConfig):
     return table, model, next_proba
 
 
+def arm_loop(loop: LoopConfig, arm: str) -> LoopConfig:
+    """``loop`` for one arm: "pred" (the predictor's mixture), "nopred" (the current pose
+    only) or "blind" (the straight-line baseline: no one)."""
+    if arm not in ("pred", "nopred", "blind"):
+        raise ValueError(f"arm must be 'pred', 'nopred' or 'blind', got {arm!r}.")
+    return dataclasses.replace(loop, prediction=arm == "pred", avoid=arm != "blind")
+
+
 def policy_chooser(table):
     """``choose(p, options)`` for ``run_episode`` from a QTable: its greedy action when it is
     one of the options, else the lowest option id."""
@@ -188,18 +202,16 @@ def run_scenario(
     scene = build_scene(ws, mode=config.execution) if config.contacts else None
     loop = dataclasses.replace(config.loop, delta=sc.delta)
     order = sc.task_order
-    arms: dict = {"pred": [], "nopred": []} | ({"blind": []} if config.blind else {})
+    arms: dict = {arm: [] for arm in config.arms}
     for seed in range(config.seeds):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed, name=f"sim{seed}")
         for arm in arms:
-            use = arm == "pred"
             ep = run_episode(
                 ws, pred, order, subject=subject, scene=scene, choose=policy_chooser(table),
-                behaviour=sc.behaviour, seed=seed,
-                config=dataclasses.replace(loop, prediction=use, avoid=arm != "blind"),
+                behaviour=sc.behaviour, config=arm_loop(loop, arm), seed=seed,
             )  # fmt: skip
             arms[arm].append(ep.metrics)
-            if use:
+            if arm == "pred":  # the delays of the prediction arm train the policy
                 for f in ep.fetches:
                     if "after" not in f:
                         continue
@@ -246,9 +258,8 @@ def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool =
 
     config = config or ReproduceConfig()
     scenarios = list(scenarios)
-    arms = 3 if config.blind else 2
-    bar = tqdm(total=len(scenarios) * config.seeds * arms, desc="reproduce", unit="episode",
-               disable=not progress)  # fmt: skip
+    total = len(scenarios) * config.seeds * len(config.arms)
+    bar = tqdm(total=total, desc="reproduce", unit="episode", disable=not progress)
     rows, trained = [], {}
     for sc in scenarios:
         key = (sc.arrangement, str(sc.task_order))
