@@ -83,6 +83,8 @@ def test_blocking_person_reaches_into_the_robots_path():
 def test_bad_blocking_settings_and_arms_are_refused():
     with pytest.raises(ValueError, match="block_within must be > 0"):
         sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, block_within=0)
+    with pytest.raises(ValueError, match="room_within must be > 0"):
+        sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, room_within=-1)
     with pytest.raises(ValueError, match="arm must be 'pred', 'nopred' or 'blind'"):
         sim.arm_loop(sim.LoopConfig(), "none")
     loop = sim.arm_loop(sim.LoopConfig(), "blind")
@@ -97,6 +99,28 @@ def test_waving_person_moves_the_hands_while_waiting():
     j = synthetic.KINECT_UPPER_10.joints.index("hand_right")
     spread = [np.ptp([p.frame_pose(k)[j, 1] for k in range(20, 55)]) for p in (wave, calm)]
     assert spread[0] > 0.2 and spread[1] < 0.03
+
+
+def test_waving_person_makes_room_while_the_gripper_is_over_the_targets():
+    p = _person("waving")
+    over = p.targets[0] + [0.05, 0.05, 0.3]  # 7 cm from a target
+    away = np.array([0.15, 0.0, 0.35])  # the robot's home, 40 cm from the nearest one
+    p.advance(4.0, delivered=set(), robot_at=away)
+    p.advance(8.0, delivered=set(), robot_at=over)
+    p.advance(12.0, delivered=set(), robot_at=away)
+    j = synthetic.KINECT_UPPER_10.joints.index("hand_right")
+    y = np.array([p.frame_pose(k)[j, 1] for k in range(p.n_frames)])
+    fps = p.fps
+
+    def spread(t0, t1):
+        return np.ptp(y[int(t0 * fps) : int(t1 * fps)])
+
+    # waves while the robot is away, rests (after settling) while it is over the
+    # targets, and waves again once it has left
+    assert spread(1.5, 4.0) > 0.2 and spread(5.0, 8.0) < 0.03 and spread(9.5, 12.0) > 0.2
+    hand = np.asarray(p._hands["right"][int(7.5 * fps)])  # the hand point the body follows
+    assert np.linalg.norm(hand - p.rest["right"]) < 0.03
+    assert p.done_actions == []  # making room is still waiting
 
 
 def test_person_and_sensor_errors():

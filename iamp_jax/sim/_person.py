@@ -20,7 +20,9 @@ what to do next from what is on the table now:
   ``block_height`` m above the destination, under the robot's flange (it places from
   30 cm above the table);
 - ``behaviour="waving"`` (Table II): while they wait they wave both hands over the table
-  in front of them (a 0.5 Hz lateral sweep, +-15 cm, 10-25 cm forward).
+  in front of them (a 0.5 Hz lateral sweep, +-15 cm, 10-25 cm forward), which covers the
+  delivery targets; they make room for the robot: while its flange is within
+  ``room_within`` of a delivery target (horizontally), their hands settle back to rest.
 
 Once an action starts, its whole motion is committed (reach, grasp, carry back); the
 object travels with the hand from the grasp on and leaves the table when the action ends.
@@ -57,6 +59,12 @@ class SimulatedPerson:
         demonstrations' 4-8 cm lift, the reach was over before the robot came near: a
         robot that ignored the person came no closer than 6-14 cm to them ("moving
         cans", seeds 0 and 1); reaching from 30 cm out with a 25 cm lift, 2.9-4.9 cm.
+      room_within: the waving person rests their hands while the robot's flange is this
+        close to a delivery target (horizontally), m. Waving through the drop spot without
+        a pause, 8 cm above the table under a gripper that places from 30 cm, left no
+        safe delivery: the robot with prediction stalled 20-37 cm from its destination
+        for the rest of the episode (120 s), and the one that ignored the person touched
+        them 3 times per episode.
     """
 
     def __init__(
@@ -69,11 +77,13 @@ class SimulatedPerson:
         seed: int = 0,
         block_height: float = 0.2,
         block_within: float = 0.30,
+        room_within: float = 0.35,
     ):
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS}, got {behaviour!r}.")
-        if not block_within > 0:
-            raise ValueError(f"block_within must be > 0 m, got {block_within}.")
+        for name, v in (("block_within", block_within), ("room_within", room_within)):
+            if not v > 0:
+                raise ValueError(f"{name} must be > 0 m, got {v}.")
         if set(order.actions) != set(task.ids):
             raise ValueError(
                 f"the task order uses objects {sorted(order.actions)} but the arrangement "
@@ -86,6 +96,8 @@ class SimulatedPerson:
         """(A, 3) where the robot delivers each object (the arrangement), m."""
         self.rest = synthetic.rest_positions(subject, task)
         self.block_height, self.block_within = float(block_height), float(block_within)
+        self.room_within = float(room_within)
+        self._room = False  # the waving person makes room for a delivery
         self._rng = np.random.default_rng(seed)
         self._wait_frames = max(1, int(round(wait_s * self.fps)))
         self._hands = {"right": [], "left": []}
@@ -118,13 +130,16 @@ class SimulatedPerson:
           robot_goal: (3,) the table point it delivers that object to, m; the blocking
             person reaches for the delivered object nearest it (None: by preference).
           robot_at: (3,) the robot's flange now, m (None: the blocking person reaches as
-            soon as the robot sets off).
+            soon as the robot sets off, and the waving person never makes room).
         """
         delivered = set(int(i) for i in delivered)
         goal = None if robot_goal is None else np.asarray(robot_goal, np.float64)
-        if robot_delivering and goal is not None and robot_at is not None:
-            far = np.linalg.norm(np.asarray(robot_at, np.float64)[:2] - goal[:2])
-            robot_delivering = bool(far <= self.block_within)
+        at = None if robot_at is None else np.asarray(robot_at, np.float64)[:2]
+        if robot_delivering and goal is not None and at is not None:
+            robot_delivering = bool(np.linalg.norm(at - goal[:2]) <= self.block_within)
+        # the waving person makes room while the gripper is over the delivery targets
+        near = np.inf if at is None else np.linalg.norm(self.targets[:, :2] - at, axis=1).min()
+        self._room = bool(near <= self.room_within)
         need = int(np.floor(t * self.fps)) + 2  # frames k with k / fps <= t, plus one
         while self.n_frames < need:
             self._decide(delivered, robot_delivering, goal)
@@ -173,7 +188,7 @@ class SimulatedPerson:
         if waiting:
             self.waiting_s += n / self.fps
         k = self.n_frames + np.arange(n)
-        if self.behaviour == "waving" and waiting:
+        if self.behaviour == "waving" and waiting and not self._room:
             if self._wave_k == 0:
                 self._wave_start = {
                     s: np.asarray(h[-1]) if h else self.rest[s] for s, h in self._hands.items()
