@@ -97,7 +97,7 @@ class SimulatedPerson:
         self.rest = synthetic.rest_positions(subject, task)
         self.block_height, self.block_within = float(block_height), float(block_within)
         self.room_within = float(room_within)
-        self._room = False  # the waving person makes room for a delivery
+        self._room = False  # the robot is over the targets: the waving person rests
         self._rng = np.random.default_rng(seed)
         self._wait_frames = max(1, int(round(wait_s * self.fps)))
         self._hands = {"right": [], "left": []}

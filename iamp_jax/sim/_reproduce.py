@@ -42,6 +42,9 @@ __all__ = [
     "arm_loop",
 ]
 
+ARMS = ("pred", "nopred", "blind")
+"""The arms of a reproduced row: with prediction, the current pose only, no one."""
+
 _METRICS = (
     "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "predict_ms_p50", "predict_ms_p99",
     "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
@@ -78,7 +81,7 @@ class ReproduceConfig:
     @property
     def arms(self) -> tuple[str, ...]:
         """The arms every seed runs: "pred", "nopred" and, with ``blind``, "blind"."""
-        return ("pred", "nopred") + (("blind",) if self.blind else ())
+        return ARMS if self.blind else ARMS[:2]
 
     def __post_init__(self):
         if self.execution not in ("kinematic", "position"):
@@ -162,9 +165,9 @@ def train_policy(sc: Scenario, db, config: ReproduceConfig):
 
 
 def arm_loop(loop: LoopConfig, arm: str) -> LoopConfig:
-    """``loop`` for one arm: "pred" (the predictor's mixture), "nopred" (the current pose
-    only) or "blind" (the straight-line baseline: no one)."""
-    if arm not in ("pred", "nopred", "blind"):
+    """``loop`` for one arm of ``ARMS``: "pred" (the predictor's mixture), "nopred" (the
+    current pose only) or "blind" (the straight-line baseline: no one)."""
+    if arm not in ARMS:
         raise ValueError(f"arm must be 'pred', 'nopred' or 'blind', got {arm!r}.")
     return dataclasses.replace(loop, prediction=arm == "pred", avoid=arm != "blind")
 
