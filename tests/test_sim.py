@@ -372,3 +372,35 @@ def test_task_aware_availability_and_rest():
     wave[:, 4, 1] += 0.15 * np.cos(2 * np.pi * 0.5 * (np.arange(n) - (n - 1) / 2) / 15)
     assert not at_rest(wave, cfg.rest_m)
     assert sim.LoopConfig().task_aware and not sim.LoopConfig(task_aware=False).task_aware
+
+
+def test_gaps_fill_from_the_last_seen_frame_and_the_held_pose_places_the_spheres():
+    """An untracked joint takes its last tracked position (before its first: the first),
+    checked against a frame-by-frame walk; a joint never tracked gives None. The held
+    pose's spheres lie on the segments at the skeleton's interpolation weights, T times."""
+    from iamp_jax.human import KINECT_UPPER_10
+    from iamp_jax.sim._obstacle import fill_gaps, held_pose
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, J = rng.integers(1, 12), rng.integers(1, 6)
+        obs, valid = rng.normal(size=(n, J, 3)), rng.random((n, J)) < rng.random()
+        got = fill_gaps(obs, valid)
+        if not valid.any(0).all():
+            assert got is None
+            continue
+        want = obs.copy()
+        for j in range(J):
+            seen = obs[np.argmax(valid[:, j]), j]
+            for k in range(n):
+                seen = obs[k, j] if valid[k, j] else seen
+                want[k, j] = seen
+        np.testing.assert_array_equal(got, want)
+    ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
+    pose = rng.normal(size=(KINECT_UPPER_10.n_joints, 3))
+    hs = held_pose(pose, 0.03, ja, jb, u, radii, 7)
+    assert hs.means.shape == (1, 7, len(u), 3) and hs.covs.shape == (1, 7, len(u), 3)
+    centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
+    np.testing.assert_allclose(np.asarray(hs.means[0, 6]), centres, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(hs.covs), 0.03**2, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(hs.radii), radii, rtol=1e-6)

@@ -108,17 +108,16 @@ def _as_seen(hs, cfg):
 
 
 def fill_gaps(obs, valid):
-    """Forward-fill (then back-fill) untracked joints of a window (n, J, 3)."""
-    out = np.array(obs, np.float64)
-    n, J, _ = out.shape
-    for j in range(J):
-        ok = np.flatnonzero(valid[:, j])
-        if ok.size == 0:
-            return None
-        idx = np.maximum.accumulate(np.where(valid[:, j], np.arange(n), -1))
-        idx = np.where(idx < 0, ok[0], idx)
-        out[:, j] = out[idx, j]
-    return out
+    """Forward-fill (then back-fill) untracked joints of a window (n, J, 3); None when a
+    joint is untracked in every frame."""
+    out = np.asarray(obs, np.float64)
+    valid = np.asarray(valid, bool)
+    if not valid.any(0).all():
+        return None
+    n, J = valid.shape
+    last = np.maximum.accumulate(np.where(valid, np.arange(n)[:, None], -1), axis=0)
+    idx = np.where(last < 0, np.argmax(valid, axis=0)[None], last)  # before the first: back-fill
+    return out[idx, np.arange(J)[None]]
 
 
 def synthetic_pose(ws: Workspace) -> np.ndarray:
@@ -166,7 +165,11 @@ def at_rest(window, rest_m: float) -> bool:
 
 
 def held_pose(pose, sigma, ja, jb, u, radii, T):
-    """The current pose's body spheres, held still with isotropic ``sigma`` (m)."""
+    """The current pose's body spheres, held still with isotropic ``sigma`` (m): T
+    waypoints of one hypothesis (one compiled program per T)."""
     pose = np.asarray(pose, np.float64)
     centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
-    return planner.static_human(centres, sigma, radii, T)
+    return _static_human(centres.astype(np.float32), sigma, radii, T)
+
+
+_static_human = jax.jit(planner.static_human, static_argnums=3)
