@@ -51,6 +51,7 @@ from ..human import KINECT_UPPER_10
 from ..planner import CostWeights
 from ..task import TaskOrder
 from ._obstacle import (
+    as_seen,
     cv_forecast,
     held_pose,
     human_obstacle,
@@ -776,6 +777,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     obstacles = [held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
     if config.prediction and config.avoid:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
+    obstacles = [as_seen(hs, config) for hs in obstacles]  # without avoid: weight 0
     cv_forecast(obs[None].astype(np.float32), n_f, fps)
     q = np.asarray(ws.q_home)
     for hs in obstacles:

@@ -18,6 +18,7 @@ from ..predict import constant_velocity
 from ._workspace import Workspace
 
 __all__ = [
+    "as_seen",
     "at_rest",
     "available_actions",
     "cv_forecast",
@@ -76,7 +77,7 @@ def human_obstacle(
         pose = last[-1] if last is not None else person.frame_pose(0)
         age = n_p / fps
         hs = held_pose(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
-        return _as_seen(hs, cfg), 1e3 * (time.perf_counter() - t0), None
+        return as_seen(hs, cfg), 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
     available = available_actions(person.ids, delivered, progress) if cfg.task_aware else None
     waiting = False
@@ -89,7 +90,7 @@ def human_obstacle(
         hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
     else:  # no prediction, or nothing the person could take (they wait), or no avoidance
         hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
-    hs = jax.block_until_ready(_as_seen(hs, cfg))
+    hs = jax.block_until_ready(as_seen(hs, cfg))
     ms = 1e3 * (time.perf_counter() - t0)
     proba = np.asarray(pred.action_proba)[:, None, None, None]
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
@@ -101,7 +102,7 @@ def human_obstacle(
     return hs, ms, record
 
 
-def _as_seen(hs, cfg):
+def as_seen(hs, cfg):
     """The obstacle as the plan sees it: without ``cfg.avoid`` (the straight-line
     baseline) no one, the same shapes with weight 0 (so nothing recompiles)."""
     return hs if cfg.avoid else dataclasses.replace(hs, weights=jnp.zeros_like(hs.weights))
