@@ -16,7 +16,9 @@ the ratio to constant velocity; target <= 0.75), 1-NN DTW for the action
 table fits 544 one-point reach demonstrations (the shape of real Kinect reaching data)
 and times the fit (target < 60 s). A calibration table evaluates the predicted regions
 on 8 held-out subjects, one by one. A fourth classifies real series from the sktime wheel
-(GunPoint, BasicMotions) from their first third, IVM beside 1-NN DTW.
+(GunPoint, BasicMotions) from their first third, IVM beside 1-NN DTW. A fifth predicts
+real hand motion (sktime's GunPoint, ``gunpoint_motion``) beside constant velocity and
+holding still.
 
 Run: python bench/bench_predict.py [--quick] [--json FILE]
 """
@@ -32,11 +34,13 @@ from _common import report
 
 from iamp_jax.human import (
     Demonstration,
+    FeatureConfig,
     MotionDatabase,
     fill_demonstration,
     fill_invalid,
     frame_features,
     load_ts,
+    points_database,
     synthetic,
     to_points,
 )
@@ -126,15 +130,46 @@ def _row(name, train, test, cfg, **extra):
     return pred, row
 
 
-def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
-    """Action from the first third of each series: IVM (GAK) beside 1-NN DTW (sktime)."""
+def _sktime_set(name: str):
+    """((X, y) train, (X, y) test) of a UCR/UEA set bundled in the sktime wheel."""
     import importlib.util
     from pathlib import Path
 
     root = Path(importlib.util.find_spec("sktime").submodule_search_locations[0])
     root = root / "datasets" / "data" / name
-    Xtr, ytr = load_ts(root / f"{name}_TRAIN.ts")
-    Xte, yte = load_ts(root / f"{name}_TEST.ts")
+    return load_ts(root / f"{name}_TRAIN.ts"), load_ts(root / f"{name}_TEST.ts")
+
+
+def gunpoint_motion(n_f: int = 15, fps: float = 30.0, calibrate: bool = False):
+    """Real hand motion: the predictor on sktime's GunPoint, beside the baselines.
+
+    GunPoint is the x coordinate of an actor's right hand (2 actors, 50 training and 150
+    test series of 150 frames, each series z-normalised: the units are series standard
+    deviations, not metres, so the "cm" columns are 100x those units, and only the ratios
+    carry over). The split is the archive's (both actors in both parts; it has no subject
+    labels). The predictor trains on the training series as one-point demonstrations
+    (``points_database``, the point's y and z held at 0), with its default settings and
+    ``n_f`` future frames, and every window of the test series is scored against the
+    observed series: the 1-D MHD of the mixture mean over the next ``n_f`` frames beside
+    constant velocity and holding still, the action beside 1-NN DTW, and the coverage of
+    the predicted regions. The archive gives no frame rate; ``fps`` only sets the
+    velocity features' scale, and the horizon is counted in frames. With ``calibrate``
+    the per-lead-time variance scales are fitted on held-out training series
+    (``PredictorConfig(calibrate=True)``); as the archive labels no subjects, the training
+    series are dealt round-robin into 5 groups that stand in for them.
+    """
+    (Xtr, ytr), (Xte, yte) = _sktime_set("GunPoint")
+    groups = [f"g{i % 5}" for i in range(len(Xtr))] if calibrate else None
+    train = points_database(Xtr, ytr, fps=fps, subjects=groups)
+    test = points_database(Xte, yte, fps=fps)
+    cfg = PredictorConfig(progress=False, features=FeatureConfig(n_f=n_f), calibrate=calibrate)
+    name = f"GunPoint hand x, next {n_f} frames{', calibrated' if calibrate else ''} (sktime)"
+    return _row(name, train, test, cfg)[1]
+
+
+def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
+    """Action from the first third of each series: IVM (GAK) beside 1-NN DTW (sktime)."""
+    (Xtr, ytr), (Xte, yte) = _sktime_set(name)
     n = Xtr.shape[1] // 3
     Xtr, Xte = Xtr[:, :n], Xte[:, :n]
     t0 = time.perf_counter()
@@ -261,6 +296,12 @@ def run(quick: bool = False, out: str | None = None):
     calib += [] if quick else [calibration_across_subjects("2x4")]
     report("predict_calibration", calib,
            None if out is None else out.replace(".json", "_calibration.json"))  # fmt: skip
+    motion = [gunpoint_motion(15)]
+    if not quick:
+        motion += [gunpoint_motion(30), gunpoint_motion(15, calibrate=True)]
+        motion += [gunpoint_motion(30, calibrate=True)]
+    report("predict_real_motion", motion,
+           None if out is None else out.replace(".json", "_motion.json"))  # fmt: skip
     jax.clear_caches()  # drop the programs of the tables above (each holds memory mappings)
     real = [first_third("GunPoint")] + ([] if quick else [first_third("BasicMotions")])
     if quick:

@@ -195,6 +195,26 @@ def test_gunpoint_from_the_sktime_wheel_loads():
     assert W.F_prev.shape[1:] == (10, 9) and W.xi_next.shape[1:] == (15, 1, 3)
 
 
+def test_predictor_beats_constant_velocity_on_real_hand_motion():
+    """Real hand motion (sktime's GunPoint, the x of an actor's right hand): trained on
+    the archive's training series, the mixture mean over the next 15 frames of every 6th
+    test series is within 0.75x constant velocity's MHD (the issue's target; the full
+    benchmark measured 0.58x) and beats holding still."""
+    sktime = pytest.importorskip("sktime")
+    from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate
+
+    root = os.path.join(os.path.dirname(sktime.__file__), "datasets/data/GunPoint")
+    Xtr, ytr = human.load_ts(os.path.join(root, "GunPoint_TRAIN.ts"))
+    Xte, yte = human.load_ts(os.path.join(root, "GunPoint_TEST.ts"))
+    train = human.points_database(Xtr, ytr, fps=30.0)
+    test = human.points_database(Xte[::6], yte[::6], fps=30.0)
+    cfg = PredictorConfig(progress=False, max_windows=120, spgp_steps=30)
+    res = evaluate(IntentionPredictor().fit(train, cfg), test, step=3)
+    assert res["reference"] == "observed" and res["windows"] > 500
+    assert res["mhd_vs_cv"] <= 0.75, res
+    assert res["mhd_cm"] < res["mhd_hold_cm"], res
+
+
 # ---- to_points ---------------------------------------------------------------------------
 
 
