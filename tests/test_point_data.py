@@ -177,12 +177,15 @@ def test_points_database_errors_say_what_to_do(series, kw, match):
         human.points_database(series, **kw)
 
 
-def test_gunpoint_from_the_sktime_wheel_loads():
+def _gunpoint(split: str):
+    """(X, y) of sktime's bundled GunPoint, ``split`` "TRAIN" or "TEST" (skip without it)."""
     sktime = pytest.importorskip("sktime")
-    path = os.path.join(
-        os.path.dirname(sktime.__file__), "datasets/data/GunPoint/GunPoint_TRAIN.ts"
-    )
-    X, y = human.load_ts(path)
+    root = os.path.join(os.path.dirname(sktime.__file__), "datasets/data/GunPoint")
+    return human.load_ts(os.path.join(root, f"GunPoint_{split}.ts"))
+
+
+def test_gunpoint_from_the_sktime_wheel_loads():
+    X, y = _gunpoint("TRAIN")
     assert X.shape == (50, 150, 1)
     db = human.points_database(X, y, fps=30.0)
     assert len(db) == 50 and db.action_names == ("1", "2") and db.skeleton is POINT_1
@@ -200,12 +203,9 @@ def test_predictor_beats_constant_velocity_on_real_hand_motion():
     the archive's training series, the mixture mean over the next 15 frames of every 6th
     test series is within 0.75x constant velocity's MHD (the issue's target; the full
     benchmark measured 0.58x) and beats holding still."""
-    sktime = pytest.importorskip("sktime")
     from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate
 
-    root = os.path.join(os.path.dirname(sktime.__file__), "datasets/data/GunPoint")
-    Xtr, ytr = human.load_ts(os.path.join(root, "GunPoint_TRAIN.ts"))
-    Xte, yte = human.load_ts(os.path.join(root, "GunPoint_TEST.ts"))
+    (Xtr, ytr), (Xte, yte) = _gunpoint("TRAIN"), _gunpoint("TEST")
     train = human.points_database(Xtr, ytr, fps=30.0)
     test = human.points_database(Xte[::6], yte[::6], fps=30.0)
     cfg = PredictorConfig(progress=False, max_windows=120, spgp_steps=30)
