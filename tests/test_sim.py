@@ -123,6 +123,32 @@ def test_waving_person_makes_room_while_the_gripper_is_over_the_targets():
     assert p.done_actions == []  # making room is still waiting
 
 
+def test_person_moves_continuously_while_waiting_and_into_a_take():
+    """Waiting is one motion however many decision chunks it spans (a 0.3 Hz sway, as in
+    the demonstrations' idles), and a take starts where the hands are: before, every
+    chunk drew a new sway phase (jumps of 3-6 mm every 0.2 s) and a waving person's
+    hands jumped 25 cm back to rest in the take's first frame."""
+    hands = [synthetic.KINECT_UPPER_10.joints.index(n) for n in ("hand_right", "hand_left")]
+
+    def steps(p):  # (n - 1,) largest frame-to-frame hand step, m; labels of the frames
+        x = np.array([p.frame_pose(k)[hands] for k in range(p.n_frames)])
+        lab = np.array([p.label(k) for k in range(p.n_frames)])
+        return np.linalg.norm(np.diff(x, axis=0), axis=-1).max(1), lab
+
+    calm = _person("normal")
+    calm.advance(5.0, delivered=set())
+    d, lab = steps(calm)
+    assert (lab == -1).all() and d.max() < 0.002
+    for behaviour in ("normal", "waving"):
+        p = _person(behaviour)
+        p.advance(4.0, delivered=set())  # the waving person never makes room here
+        p.advance(12.0, delivered={0, 1})
+        d, lab = steps(p)
+        assert p.done_actions[:1] in ([0], [1])
+        start = int(np.argmax(lab >= 0))  # the take's first frame
+        assert d[start - 1] < 0.05 and d.max() < 0.06  # a reach peaks near 0.7 m/s
+
+
 def test_person_and_sensor_errors():
     with pytest.raises(ValueError, match="behaviour must be one of"):
         _person("dancing")

@@ -96,6 +96,7 @@ __all__ = [
     "body_poses",
     "observe",
     "idle_motion",
+    "sway",
 ]
 
 ARRANGEMENTS = {"1x4": (0, 1, 2, 3), "2x2": (1, 2, 5, 6), "2x4": (0, 1, 2, 3, 4, 5, 6, 7)}
@@ -330,11 +331,16 @@ def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None, via=None):
     return p0 + s * d + bump * (lift * np.array([0.0, 0.0, 1.0]) + lateral * side)
 
 
+def sway(k, phases, amp=0.004):
+    """(len(k), 3) an idle hand's offset at frames ``k`` (15 fps): a 0.3 Hz sway of ``amp``
+    m per axis with ``phases`` (3,) rad. Frames that continue ``k`` continue the sway."""
+    t = np.asarray(k, np.float64) / 15.0
+    return amp * np.sin(2 * np.pi * 0.3 * t[:, None] + np.asarray(phases)[None])
+
+
 def idle_motion(p, n, rng, amp=0.004):
     """(n, 3) an idle hand at p: a 0.3 Hz sway of ``amp`` m per axis with random phases."""
-    t = np.arange(n) / 15.0
-    ph = rng.uniform(0, 2 * np.pi, 3)
-    return p + amp * np.sin(2 * np.pi * 0.3 * t[:, None] + ph)
+    return p + sway(np.arange(n), rng.uniform(0, 2 * np.pi, 3), amp)
 
 
 def _elbow(shoulder, wrist, L1, L2, outward):

@@ -110,6 +110,9 @@ class SimulatedPerson:
         """Time spent waiting for a delivery, s."""
         self._wave_k = 0
         self._wave_start: dict = {}
+        self._idle_k = 0  # frames into the current run of idle chunks
+        self._idle_start: dict = {}
+        self._idle_phase: dict = {}
         self._carry: dict = {}
 
     # ---- time ------------------------------------------------------------------------
@@ -209,17 +212,37 @@ class SimulatedPerson:
                 start = self._wave_start[side]
                 out[side] = (start + w * (path - start)).tolist()
             self._wave_k += n
+            self._idle_k = 0
             self._append(out["right"], out["left"], -1)
             return
         self._wave_k = 0
+        if self._idle_k == 0:  # a new run of idle chunks: where the hands are, sway phases
+            self._idle_start = {
+                s: np.asarray(h[-1]) if h else self.rest[s] for s, h in self._hands.items()
+            }
+            self._idle_phase = {s: self._rng.uniform(0, 2 * np.pi, 3) for s in self._hands}
+        # one continuous motion over the whole run, however many chunks it takes: settle
+        # back to rest (if the hand is elsewhere, after waving) and sway there
+        kk = self._idle_k + np.arange(n)
+        w = np.clip((kk + 1) / (0.6 * self.fps), 0, 1)[:, None]
         out = {}
         for side in ("right", "left"):
-            start = np.asarray(self._hands[side][-1]) if self._hands[side] else self.rest[side]
-            # settle back to rest smoothly if the hand is elsewhere (after waving)
-            w = np.clip((np.arange(n) + 1) / (0.6 * self.fps), 0, 1)[:, None]
-            path = start + w * (self.rest[side] - start)
-            out[side] = (path + synthetic.idle_motion(np.zeros(3), n, self._rng)).tolist()
+            start = self._idle_start[side]
+            goal = self.rest[side] + synthetic.sway(kk, self._idle_phase[side])
+            out[side] = (start + w * (goal - start)).tolist()
+        self._idle_k += n
         self._append(out["right"], out["left"], -1)
+
+    def _continue_from(self, seq, side):
+        """(n, 3) ``seq`` started where the hand is: the gap between the hand's last
+        position and ``seq[0]`` (a waving hand, or the idle sway's phase) fades out over
+        0.6 s with a cosine, instead of a jump in the first frame."""
+        seq = np.asarray(seq, np.float64)
+        if not self._hands[side]:
+            return seq
+        gap = np.asarray(self._hands[side][-1]) - seq[0]
+        w = np.clip((np.arange(len(seq)) + 1) / (0.6 * self.fps), 0, 1)
+        return seq + (0.5 * (1 + np.cos(np.pi * w)))[:, None] * gap
 
     def _take(self, obj, lead_in=True, via=None):
         a = self.ids.index(obj)
@@ -229,6 +252,8 @@ class SimulatedPerson:
             reach_via=via,
         )  # fmt: skip
         right, left = (hand, other) if side == "right" else (other, hand)
+        right, left = self._continue_from(right, "right"), self._continue_from(left, "left")
+        self._idle_k = 0
         k0 = self._append(list(right), list(left), a)
         self._events.append((k0 + carry, "grasp", obj))
         self._events.append((k0 + len(hand), "done", obj))
