@@ -264,6 +264,14 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert all(s["detour"] is not None for s in planned if s["status"] == 0)
     assert all(s["status"] == 0 and s["detour"] > ratio for s in planned if s["yielded"])
     assert sum(s["yielded"] for s in planned) == ep.metrics["yields"]
+    # the MHD at every second sensed frame: the replanning steps' scores on the frames
+    # both saw (one hand record serves both), and more windows than the steps
+    m = ep.metrics
+    frames = {h["k"]: h for h in ep.hand_frames}
+    both = [s["hand_score"] for s in ep.steps if s.get("hand_score") and s["hand"]["k"] in frames]
+    assert both and all(h == frames[h["k"]] for h in both)
+    assert m["mhd_frames_windows"] == len(frames) > 2 * m["mhd_windows"] > 0
+    assert m["mhd_frames_cm"] == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
     # start_after_dwell: the move after a release starts when the release dwell ends,
     # between replanning ticks, not at the next tick
     grasp_s = sim.LoopConfig().grasp_s

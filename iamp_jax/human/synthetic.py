@@ -331,10 +331,10 @@ def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None, via=None):
     return p0 + s * d + bump * (lift * np.array([0.0, 0.0, 1.0]) + lateral * side)
 
 
-def sway(k, phases, amp=0.004):
-    """(len(k), 3) an idle hand's offset at frames ``k`` (15 fps): a 0.3 Hz sway of ``amp``
-    m per axis with ``phases`` (3,) rad. Frames that continue ``k`` continue the sway."""
-    t = np.asarray(k, np.float64) / 15.0
+def sway(k, phases, amp=0.004, fps=15.0):
+    """(len(k), 3) an idle hand's offset at frames ``k``: a 0.3 Hz sway of ``amp`` m per
+    axis with ``phases`` (3,) rad. Frames that continue ``k`` continue the sway."""
+    t = np.asarray(k, np.float64) / fps
     return amp * np.sin(2 * np.pi * 0.3 * t[:, None] + np.asarray(phases)[None])
 
 

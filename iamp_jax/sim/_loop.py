@@ -55,6 +55,7 @@ from ._obstacle import (
     cv_forecast,
     held_pose,
     human_obstacle,
+    score_frames,
     score_hand,
     spheres_fn,
     synthetic_pose,
@@ -244,7 +245,8 @@ class Episode:
     """(N, dof) executed joint angles."""
     steps: list = field(default_factory=list)
     """Per replanning step: time, status, bound, planning and prediction ms, hand
-    prediction (mean and sd of the moving hand over the horizon) and the truth; for a
+    prediction (mean and sd of the moving hand over the horizon) and the truth, and its
+    MHD (``hand_score``, None where no hand moves); for a
     step that planned, ``braking`` (no plan was ok), ``escape`` (braking broke the bound
     too, so the least risky plan ran instead), ``kept`` (the committed motion or the
     straight line still passed) and ``duration`` (the planned move's remaining time, s)."""
@@ -260,6 +262,9 @@ class Episode:
     """(M,) robot-human distance at each physics step."""
     human: np.ndarray | None = None
     """(N, J, 3) the person's true pose at ``times``."""
+    hand_frames: list = field(default_factory=list)
+    """The moving hand scored at every second sensed frame (``_obstacle.score_frames``:
+    ``k``, ``joint``, ``mhd``, ``mhd_cv``, ``mhd_hold``, m), behind ``mhd_frames_cm``."""
 
 
 def run_episode(
@@ -296,7 +301,11 @@ def run_episode(
     Returns:
       ``Episode`` whose ``metrics`` hold: ``smoothness`` (eq. 12 on the executed
       trajectory at ``smooth_dt``), ``mhd_cm`` (moving hand, 1 s, mixture mean vs truth)
-      beside ``mhd_hold_cm`` and ``mhd_cv_cm``, ``predict_ms_p50/p99``,
+      beside ``mhd_hold_cm`` and ``mhd_cv_cm``, over the ``mhd_windows`` replanning steps
+      whose hand moves; the same at every second sensed frame of the episode
+      (``mhd_frames_cm``, ``mhd_frames_cv_cm``, ``mhd_frames_hold_cm`` over
+      ``mhd_frames_windows``: the steps fall where the robot's moves put them, which can
+      oversample the hard windows of a reach's onset), ``predict_ms_p50/p99``,
       ``plan_ms_p50/p99``, ``completion_s``, ``delay_s``, ``human_wait_s``,
       ``contacts`` (contact events), ``contact_s`` (duration), ``contact_step_fraction``,
       ``min_distance_m``, ``ok_fraction`` (planning steps with status ok),
@@ -612,9 +621,20 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     wall = time.perf_counter() - wall0
     n_compiles = compiles.count  # the metrics below compile their own small ops
     executed = (np.asarray(q_phys), np.asarray(t_phys)) if position else None
+    recs = [s["hand"] for s in steps if s.get("hand") is not None]
+    rec_k = np.array([r["k"] for r in recs], np.int64)
+
+    def objects_at(k):  # the objects the latest prediction at or before frame k was given
+        return recs[max(int(np.searchsorted(rec_k, k, side="right")) - 1, 0)]["objects"]
+
+    frames = (
+        score_frames(predictor, person, obs_buf, valid_buf, n_p, n_f, fps, objects_at)
+        if recs
+        else []
+    )
     return _measure(
         cfg, robot, person, track, executed, tally, steps, fetches, handover, len(fetched) == A,
-        t, wall, n_compiles, n_f, fps,
+        t, wall, n_compiles, n_f, fps, frames,
     )  # fmt: skip
 
 
@@ -683,10 +703,10 @@ class _Tally:
 
 
 def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handover, all_fetched,
-             t, wall, n_compiles, n_f, fps) -> Episode:  # fmt: skip
+             t, wall, n_compiles, n_f, fps, frames) -> Episode:  # fmt: skip
     """The ``Episode`` of a finished run: the executed motion (the committed track, or
     MuJoCo's ``executed = (q, t)`` at the physics rate) sampled at ``smooth_dt``, and every
-    metric ``run_episode`` documents."""
+    metric ``run_episode`` documents (``frames``: ``score_frames`` of the episode)."""
     sample_t = np.arange(0.0, t + 1e-9, cfg.smooth_dt)
     q_ref = track(sample_t)
     if executed is not None:  # the executed motion is MuJoCo's, sampled at smooth_dt
@@ -706,11 +726,13 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
                 t=(rec["k"] + n_f) / fps, mean=rec["mean"][-1, hand_j], sd=rec["sd"][-1, hand_j],
                 truth=person.frame_pose(rec["k"] + n_f)[hand_j],
             )  # fmt: skip
-    hands = [score_hand(person, s["hand"], n_f) for s in steps if s.get("hand") is not None]
-    hands = [h for h in hands if h is not None]
+    for s in steps:
+        if s.get("hand") is not None:
+            s["hand_score"] = score_hand(person, s["hand"], n_f)
+    hands = [s["hand_score"] for s in steps if s.get("hand_score") is not None]
 
-    def mhd(key):
-        vals = [h[key] for h in hands if h.get(key) is not None]
+    def mhd(key, scores=hands):
+        vals = [h[key] for h in scores if h.get(key) is not None]
         return 100 * float(np.mean(vals)) if vals else float("nan")
 
     pct = lambda x, q: float(np.percentile(x, q)) if len(x) else float("nan")  # noqa: E731
@@ -719,6 +741,11 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         mhd_cm=mhd("mhd"),
         mhd_hold_cm=mhd("mhd_hold"),
         mhd_cv_cm=mhd("mhd_cv"),
+        mhd_windows=len(hands),
+        mhd_frames_cm=mhd("mhd", frames),
+        mhd_frames_cv_cm=mhd("mhd_cv", frames),
+        mhd_frames_hold_cm=mhd("mhd_hold", frames),
+        mhd_frames_windows=len(frames),
         predict_ms_p50=pct(tally.pred_ms[1:], 50),
         predict_ms_p99=pct(tally.pred_ms[1:], 99),
         plan_ms_p50=pct(tally.plan_ms[1:], 50),
@@ -749,7 +776,7 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
     for rec in handover.values():
         rec["grasped_s"] = person.grasp_time(rec["obj"])
     ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches, human=human,
-                 deliveries=list(handover.values()))  # fmt: skip
+                 deliveries=list(handover.values()), hand_frames=frames)  # fmt: skip
     ep.contact_times, ep.min_distance = contact_t, dist_t
     return ep
 

@@ -23,9 +23,11 @@ __all__ = [
     "available_actions",
     "cv_forecast",
     "fill_gaps",
+    "hand_record",
     "held_pose",
     "human_obstacle",
     "recent_frames",
+    "score_frames",
     "score_hand",
     "spheres_fn",
     "synthetic_pose",
@@ -62,7 +64,8 @@ def human_obstacle(
     does (``held_pose``; ``ja, jb, u, radii`` place the skeleton's spheres). Without
     ``cfg.avoid`` the held pose gets weight 0: the plan sees no one. The record
     (None when a joint was untracked over the whole window) holds the mixture's mean and
-    sd, constant velocity and the held pose over the n_f frames, for the MHD figures."""
+    sd, constant velocity and the held pose over the n_f frames (``hand_record``), for the
+    MHD figures, and the object positions the prediction was given."""
     t0 = time.perf_counter()
     obs, valid = recent_frames(obs_buf, valid_buf, k_obs, n_p)
     if len(obs) < n_p:  # pad the start of the episode with its first frame
@@ -92,14 +95,40 @@ def human_obstacle(
         hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
     hs = jax.block_until_ready(as_seen(hs, cfg))
     ms = 1e3 * (time.perf_counter() - t0)
+    record = hand_record(pred, filled, k_obs, n_f, fps)
+    record.update(waiting=bool(waiting), objects=np.asarray(objects))
+    return hs, ms, record
+
+
+def hand_record(pred, filled, k, n_f, fps) -> dict:
+    """What the MHD figures score of one prediction made at sensed frame ``k`` from the
+    gap-filled window ``filled`` (n_p, J, 3): the eq. 4 mixture's mean and sd (n_f, J, 3),
+    constant velocity over the same frames, and the pose held still."""
     proba = np.asarray(pred.action_proba)[:, None, None, None]
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
     mean = np.sum(proba * means, 0)
     mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
     cv = np.asarray(cv_forecast(filled[None].astype(np.float32), n_f, fps))[0]
-    record = dict(k=int(k_obs), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv,
-                  hold=filled[-1], waiting=bool(waiting))  # fmt: skip
-    return hs, ms, record
+    return dict(k=int(k), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv, hold=filled[-1])
+
+
+def score_frames(predictor, person, obs_buf, valid_buf, n_p, n_f, fps, objects_at, step=2):
+    """``score_hand`` at every ``step``-th sensed frame of an episode, not only where the
+    loop replanned: the predictor on the last ``n_p`` sensed frames, with the person's
+    progress then and ``objects_at(k)`` (A, 3), scored on the frames whose hand moves.
+    Replanning steps fall where the robot's moves put them, which need not sample the
+    person's motion evenly; this does. Returns the ``score_hand`` dicts."""
+    out = []
+    for k in range(n_p - 1, len(obs_buf), step):
+        if k + n_f >= person.n_frames:
+            break
+        obs, valid = recent_frames(obs_buf, valid_buf, k, n_p)
+        filled = fill_gaps(obs, valid)
+        if filled is None or person.moving_hand(k, n_f) is None:
+            continue
+        pred = predictor.predict(obs, person.progress(k / fps), valid=valid, objects=objects_at(k))
+        out.append(score_hand(person, hand_record(pred, filled, k, n_f, fps), n_f))
+    return [h for h in out if h is not None]
 
 
 def as_seen(hs, cfg):
@@ -139,8 +168,8 @@ def score_hand(person, rec, n_f):
     truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
     hold = np.repeat(rec["hold"][None, j], n_f, 0)
     score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
-    return dict(joint=int(j), mhd=score(rec["mean"][:, j]), mhd_cv=score(rec["cv"][:, j]),
-                mhd_hold=score(hold))  # fmt: skip
+    return dict(k=int(k), joint=int(j), mhd=score(rec["mean"][:, j]),
+                mhd_cv=score(rec["cv"][:, j]), mhd_hold=score(hold))  # fmt: skip
 
 
 def recent_frames(obs_buf, valid_buf, k_obs, n):

@@ -228,7 +228,7 @@ class SimulatedPerson:
         out = {}
         for side in ("right", "left"):
             start = self._idle_start[side]
-            goal = self.rest[side] + synthetic.sway(kk, self._idle_phase[side])
+            goal = self.rest[side] + synthetic.sway(kk, self._idle_phase[side], fps=self.fps)
             out[side] = (start + w * (goal - start)).tolist()
         self._idle_k += n
         self._append(out["right"], out["left"], -1)

@@ -46,7 +46,9 @@ ARMS = ("pred", "nopred", "blind")
 """The arms of a reproduced row: with prediction, the current pose only, no one."""
 
 _METRICS = (
-    "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "predict_ms_p50", "predict_ms_p99",
+    "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "mhd_windows", "mhd_frames_cm",
+    "mhd_frames_cv_cm", "mhd_frames_hold_cm", "mhd_frames_windows", "predict_ms_p50",
+    "predict_ms_p99",
     "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
     "contact_s", "contact_step_fraction", "min_distance_m", "ok_fraction", "unsafe_brakes",
     "escapes", "slowed", "yields", "compiles", "realtime_factor", "tracking_error_rad",
