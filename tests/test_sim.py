@@ -382,6 +382,11 @@ def test_format_table_prints_ours_beside_the_paper():
     )  # fmt: skip
     text = sim.format_table([row])
     assert "1x4" in text and "2.96 / 1.08" in text and "52.0" in text
+    assert "frames" in text.splitlines()[0]
+    summary["mhd_frames_cm"] = dict(mean=4.25, std=0.0)
+    assert "4.2" in sim.format_table([row])
+    del summary["mhd_frames_cm"]  # rows written before the frame scoring: a dash
+    assert " - " in sim.format_table([row]).splitlines()[2]
 
 
 def test_task_aware_availability_and_rest():

@@ -282,11 +282,12 @@ def _fmt(x, spec=".2f"):
 def format_table(rows: list) -> str:
     """Our figures beside the paper's, one line per row (means over seeds). Where the
     rows hold the straight-line baseline (``"blind"``), its smoothness and contacts
-    follow ("none": the robot that ignores the person)."""
+    follow ("none": the robot that ignores the person). "MHD cm" is scored at the
+    replanning steps, "frames" at every second sensed frame (``mhd_frames_cm``)."""
     blind = all("blind" in r for r in rows) and bool(rows)
     head = (
         f"{'scenario':<14}{'order':<28}{'delta':>6} | {'pred ms':>8}{'paper':>7} | "
-        f"{'MHD cm':>7}{'CV':>6}{'paper':>7} | {'smooth NoPred':>13}{'Pred':>7}"
+        f"{'MHD cm':>7}{'frames':>7}{'CV':>6}{'paper':>7} | {'smooth NoPred':>13}{'Pred':>7}"
         f"{'paper':>13}{'none' if blind else '':>{7 if blind else 0}} | "
         f"{'contacts P/N/none' if blind else 'contacts P/N':>17} | {'done s':>7}{'delay':>6}"
     )
@@ -296,10 +297,12 @@ def format_table(rows: list) -> str:
         arms = (p, n, r["blind"]) if blind else (p, n)
         contacts = " / ".join(_fmt(a["contacts"]["mean"], ".1f") for a in arms)
         none = f"{_fmt(r['blind']['smoothness']['mean']):>7}" if blind else ""
+        frames = p.get("mhd_frames_cm", {}).get("mean")  # absent from older JSON
         lines.append(
             f"{r['name']:<14}{r['order']:<28}{r['delta']:>6.2f} | "
             f"{_fmt(p['predict_ms_p50']['mean']):>8}{_fmt(pp.get('predict_ms'), '.1f'):>7} | "
-            f"{_fmt(p['mhd_cm']['mean'], '.1f'):>7}{_fmt(p['mhd_cv_cm']['mean'], '.1f'):>6}"
+            f"{_fmt(p['mhd_cm']['mean'], '.1f'):>7}{_fmt(frames, '.1f'):>7}"
+            f"{_fmt(p['mhd_cv_cm']['mean'], '.1f'):>6}"
             f"{_fmt(pp.get('mhd_cm'), '.1f'):>7} | "
             f"{_fmt(n['smoothness']['mean']):>13}{_fmt(p['smoothness']['mean']):>7}"
             f"{_fmt(pp.get('smooth_nopred')) + ' / ' + _fmt(pp.get('smooth_pred')):>13}{none} | "
