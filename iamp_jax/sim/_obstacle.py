@@ -117,7 +117,9 @@ def score_frames(predictor, person, obs_buf, valid_buf, n_p, n_f, fps, objects_a
     loop replanned: the predictor on the last ``n_p`` sensed frames, with the person's
     progress then and ``objects_at(k)`` (A, 3), scored on the frames whose hand moves.
     Replanning steps fall where the robot's moves put them, which need not sample the
-    person's motion evenly; this does. Returns the ``score_hand`` dicts."""
+    person's motion evenly; this does. The predictions are not conditioned on the task
+    (``LoopConfig.condition_on_task`` shapes the steps' only). Returns the ``score_hand``
+    dicts."""
     out = []
     for k in range(n_p - 1, len(obs_buf), step):
         if k + n_f >= person.n_frames:
