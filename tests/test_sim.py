@@ -135,6 +135,10 @@ def test_person_moves_continuously_while_waiting_and_into_a_take():
         lab = np.array([p.label(k) for k in range(p.n_frames)])
         return np.linalg.norm(np.diff(x, axis=0), axis=-1).max(1), lab
 
+    with pytest.raises(ValueError, match="3 finite angles"):
+        synthetic.sway(np.arange(4), [0.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match="3 finite angles"):
+        synthetic.sway(np.arange(4), [0.0, 1.0])
     calm = _person("normal")
     calm.advance(5.0, delivered=set())
     d, lab = steps(calm)

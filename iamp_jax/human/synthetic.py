@@ -334,8 +334,11 @@ def _move(p0, p1, n, lift, lateral, warp=0.0, pause=None, via=None):
 def sway(k, phases, amp=0.004, fps=15.0):
     """(len(k), 3) an idle hand's offset at frames ``k``: a 0.3 Hz sway of ``amp`` m per
     axis with ``phases`` (3,) rad. Frames that continue ``k`` continue the sway."""
-    t = np.asarray(k, np.float64) / fps
-    return amp * np.sin(2 * np.pi * 0.3 * t[:, None] + np.asarray(phases)[None])
+    phases = np.asarray(phases, np.float64)
+    if phases.shape != (3,) or not np.all(np.isfinite(phases)):
+        raise ValueError(f"phases must be 3 finite angles (one per axis), got {phases!r}.")
+    t = np.atleast_1d(np.asarray(k, np.float64)) / fps
+    return amp * np.sin(2 * np.pi * 0.3 * t[:, None] + phases[None])
 
 
 def idle_motion(p, n, rng, amp=0.004):
