@@ -143,6 +143,11 @@ def run_demo(
     t0 = time.perf_counter()
     if model is not None:
         pred = IntentionPredictor.load(model)
+        if pred.skeleton_.name != "KINECT_UPPER_10":
+            raise ValueError(
+                f"{model} predicts the {pred.skeleton_.name} skeleton; the demo's simulated "
+                "person is tracked as KINECT_UPPER_10 (train on such files with `iamp train`)."
+            )
         if len(pred.action_names_) != 4:
             raise ValueError(
                 f"{model} predicts {len(pred.action_names_)} actions; the demo's 1x4 task "

@@ -3,7 +3,9 @@
 - ``iamp demo [--quick] [--out DIR] [--model MODEL]``: the main job (``_demo``).
 - ``iamp reproduce table1|table2 [--quick] [--seeds N] [--position] [--no-blind] [--json FILE]``:
   the paper's tables, ours beside theirs.
-- ``iamp train DATA... --out MODEL``: train a predictor from demonstration files.
+- ``iamp train DATA... --out MODEL [--skeleton POINT_1] [--subjects folder] [--test DATA...]``:
+  train a predictor from demonstration files (``human.load_database``) and score it on
+  held-out ones beside the baselines.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 
 ``demo``, ``reproduce`` and ``train`` take ``--cache DIR`` (default: ``IAMP_CACHE_DIR``
@@ -59,10 +61,35 @@ def _parser() -> argparse.ArgumentParser:
         "--position", action="store_true",
         help="execute with MuJoCo position actuators instead of kinematic playback",
     )  # fmt: skip
-    t = sub.add_parser("train", help="train a predictor from demonstration files")
-    t.add_argument("data", nargs="+", help=".npz, .csv (KINECT_UPPER_10 columns) or Kinect .txt")
+    t = sub.add_parser(
+        "train", help="train a predictor from demonstration files",
+        description="Train an intention predictor on demonstration files and save it; with "
+        "--test, score it on held-out files beside constant velocity, holding still and "
+        "1-NN DTW.",
+    )  # fmt: skip
+    t.add_argument(
+        "data", nargs="+",
+        help=".npz, .csv (the skeleton's joint columns), Kinect .txt, or UCR/UEA .ts series",
+    )  # fmt: skip
     t.add_argument("--out", required=True, metavar="MODEL", help="where to save (.npz)")
-    t.add_argument("--fps", type=float, default=15.0)
+    t.add_argument(
+        "--fps", type=float, default=15.0, help="frame rate of .csv, .txt and .ts files, Hz"
+    )
+    t.add_argument(
+        "--skeleton", default=None, choices=["KINECT_UPPER_10", "FULL_BODY_21", "POINT_1"],
+        help="the joints the files hold (default KINECT_UPPER_10; POINT_1 for one point "
+        "per frame; .ts files are always POINT_1)",
+    )  # fmt: skip
+    t.add_argument(
+        "--subjects", default="file", choices=["file", "folder"],
+        help="name each demonstration's subject after its file (default) or its folder (one "
+        "folder per person); the predictor validates across subjects",
+    )  # fmt: skip
+    t.add_argument(
+        "--test", nargs="+", metavar="DATA",
+        help="held-out files to score the predictor on, beside the baselines",
+    )  # fmt: skip
+    t.add_argument("--json", metavar="FILE", help="write the fit report and scores as JSON")
     t.add_argument("--quick", action="store_true", help="a small, fast predictor")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
@@ -132,43 +159,61 @@ def _reproduce(args) -> int:
     return 0
 
 
-def _load_demo(path: Path, fps: float):
-    from . import human
-
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        return human.load_npz(path)
-    if suffix == ".csv":
-        return human.load_csv(path, human.KINECT_UPPER_10, fps=fps)
-    if suffix == ".txt":
-        return human.load_kinect_text(path, human.KINECT_UPPER_10.n_joints, fps=fps)
-    raise ValueError(f"{path}: unknown demonstration format {suffix!r}; use .npz, .csv or .txt.")
-
-
 def _train(args) -> int:
-    from . import human
-    from .predict import IntentionPredictor, PredictorConfig
+    import time
 
-    demos = []
-    for name in args.data:
-        path = Path(name)
-        if not path.is_file():
-            print(f"no such file: {path}", file=sys.stderr)
-            return 2
-        try:
-            demos.append(_load_demo(path, args.fps))
-        except ValueError as e:
-            print(str(e), file=sys.stderr)
-            return 2
-    db = human.MotionDatabase(tuple(demos), human.KINECT_UPPER_10)
+    from . import human
+    from .predict import IntentionPredictor, PredictorConfig, evaluate, format_evaluation
+
+    skeleton = None if args.skeleton is None else human.skeleton_named(args.skeleton)
+    try:
+        db = human.load_database(args.data, skeleton, fps=args.fps, subjects=args.subjects)
+        test = None
+        if args.test:
+            test = human.load_database(args.test, db.skeleton, fps=args.fps, subjects=args.subjects)
+            if tuple(test.action_names) != tuple(db.action_names)[: test.n_actions]:
+                raise ValueError(
+                    f"the test files' actions {list(test.action_names)} are not the training "
+                    f"files' {list(db.action_names)}."
+                )
+    except ValueError as e:
+        print(str(e), file=sys.stderr)
+        return 2
+    print(
+        f"{len(db)} demonstrations on {db.skeleton.name}, {len(db.subjects)} "
+        f"subject{'s' if len(db.subjects) != 1 else ''}, "
+        f"{db.n_actions} actions {list(db.action_names)}"
+    )
     cfg = PredictorConfig(progress=True)
     if args.quick:
         cfg = PredictorConfig(
             spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.0
         )
-    pred = IntentionPredictor().fit(db, cfg)
+    t0 = time.perf_counter()
+    try:
+        pred = IntentionPredictor().fit(db, cfg)
+    except ValueError as e:
+        print(str(e), file=sys.stderr)
+        return 2
+    fit_s = time.perf_counter() - t0
     path = pred.save(args.out)
-    print(f"predictor of {len(pred.action_names_)} actions saved to {path}")
+    n = len(pred.action_names_)
+    print(f"predictor of {n} actions trained in {fit_s:.1f} s, saved to {path}")
+    report = dict(demonstrations=len(db), subjects=list(db.subjects), fit_s=fit_s, model=str(path))
+    if test is not None:
+        print(f"scoring on {len(test)} held-out demonstrations ...")
+        try:
+            res = evaluate(pred, test, step=2, train=db, progress=True)
+        except ValueError as e:
+            print(str(e), file=sys.stderr)
+            return 2
+        print(format_evaluation(res, pred.config_.features.n_f, pred.fps_))
+        report["test"] = res
+    if args.json:
+        from ._demo import _jsonable
+
+        Path(args.json).write_text(json.dumps(_jsonable(report), indent=2))
+        print(f"report written to {args.json}")
     return 0
 
 

@@ -16,6 +16,8 @@ from ._features import fill_invalid as fill_invalid
 from ._features import frame_features as frame_features
 from ._features import window_features as window_features
 from ._features import windows as windows
+from ._files import load_database as load_database
+from ._files import skeleton_named as skeleton_named
 from ._io import load_csv as load_csv
 from ._io import load_kinect_text as load_kinect_text
 from ._io import load_npz as load_npz
@@ -53,6 +55,8 @@ __all__ = [
     "save_csv",
     "load_kinect_text",
     "load_ts",
+    "load_database",
+    "skeleton_named",
     "from_points",
     "points_database",
     "to_points",

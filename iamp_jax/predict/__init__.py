@@ -12,6 +12,7 @@ from ._baselines import one_nn_dtw as one_nn_dtw
 from ._coherence import NextAction as NextAction
 from ._coherence import TemporalCoherence as TemporalCoherence
 from ._evaluate import evaluate as evaluate
+from ._evaluate import format_evaluation as format_evaluation
 from ._ivm import IVM as IVM
 from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_import_norms as ivm_import_norms
@@ -41,6 +42,7 @@ __all__ = [
     "PredictorConfig",
     "HumanPrediction",
     "evaluate",
+    "format_evaluation",
     "one_nn_dtw",
     "constant_velocity",
     "hold_still",

@@ -7,6 +7,7 @@ from functools import partial
 
 import jax
 import numpy as np
+from tqdm.auto import tqdm
 
 from .. import metrics
 from ..human import MotionDatabase, feature_groups, fill_demonstration, window_features, windows
@@ -15,7 +16,7 @@ from ._baselines import constant_velocity, hold_still, one_nn_dtw
 from ._calibration import LEVELS, coverage, hdr_level
 from ._series import scaling
 
-__all__ = ["evaluate"]
+__all__ = ["evaluate", "format_evaluation"]
 
 
 @partial(jax.jit, static_argnames=("fps", "hands", "config"))
@@ -35,6 +36,7 @@ def evaluate(
     n_samples: int = 1000,
     train: MotionDatabase | None = None,
     baseline_windows: int = 3000,
+    progress: bool = False,
 ) -> dict:
     """Replay every window of ``db`` through ``pred.predict`` and score it, beside baselines.
 
@@ -65,6 +67,7 @@ def evaluate(
       n_samples: Monte Carlo draws per HDR level.
       train: optional training database, for the 1-NN DTW baseline.
       baseline_windows: cap on the 1-NN DTW reference windows per progress state.
+      progress: show a tqdm progress bar over the test demonstrations.
 
     Returns:
       dict with ``windows``, ``mhd_cm`` (mean), ``mhd_cm_median``, ``mhd_cv_cm`` and
@@ -86,7 +89,7 @@ def evaluate(
     lat, nextp, acc, labels, served, F_test = [], [], [], [], [], []
     mhd = {"model": [], "cv": [], "hold": []}
     cw, cm, cv, cx = [], [], [], []
-    for d in db:
+    for d in tqdm(db, desc="evaluate", unit="demo", disable=not progress, leave=False):
         prog, nx = progress_states(d.labels, A), next_actions(d.labels)
         raw = np.where(d.valid[..., None], d.positions, 0.0).astype(np.float32)
         ref = fill_demonstration(d) if observed else d.truth
@@ -187,3 +190,34 @@ def _one_nn_accuracy(pred, train, F_test, labels, served, cap) -> float:
         guess = one_nn_dtw((Wt.F_prev[tr] - mean) / scale, cur[tr], (F_test[te] - mean) / scale)
         hits[te] = guess == labels[te]
     return float(np.mean(hits))
+
+
+def format_evaluation(res: dict, n_f: int | None = None, fps: float | None = None) -> str:
+    """The figures of ``evaluate(...)`` as lines of text, each beside its baseline.
+
+    ``n_f`` and ``fps`` (the predictor's horizon and frame rate) only label the horizon.
+    """
+    horizon = "the horizon" if n_f is None else f"the next {n_f} frames"
+    if n_f is not None and fps is not None:
+        horizon += f" ({n_f / fps:.2g} s)"
+    ref = "the noise-free truth" if res.get("reference") == "truth" else "the observed track"
+    cov = res.get("calibration", {})
+    nn = res.get("action_acc_1nn_dtw")
+    lines = [
+        f"windows scored: {res['windows']} (against {ref})",
+        f"moving hand MHD over {horizon}: {res['mhd_cm']:.1f} cm; constant velocity "
+        f"{res['mhd_cv_cm']:.1f} cm, hold still {res['mhd_hold_cm']:.1f} cm (ratio to constant "
+        f"velocity {res['mhd_vs_cv']:.2f})",
+        f"current action accuracy: {res['action_acc']:.3f}"
+        + ("" if nn is None else f"; 1-NN DTW {nn:.3f}"),
+    ]
+    if cov:
+        qs = sorted(cov)
+        lines.append(
+            "coverage of the predicted "
+            + "/".join(f"{100 * q:g}" for q in qs)
+            + " % regions: "
+            + " / ".join(f"{cov[q]:.3f}" for q in qs)
+        )
+    lines.append(f"predict() p50 / p99: {res['p50_ms']:.2f} / {res['p99_ms']:.2f} ms")
+    return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""A ``MotionDatabase`` from demonstration files, as ``iamp train`` reads them.
+
+One call takes a list of files of one format family and returns the training set:
+
+- ``.npz`` (``load_npz``), ``.csv`` (``load_csv``: the skeleton's joint columns, matched
+  by name, so a one-point tracker writes ``label,hand_x,hand_y,hand_z``) and Kinect
+  ``.txt`` (``load_kinect_text`` with the skeleton's joint count): one demonstration per
+  file;
+- ``.ts`` (UCR/UEA, ``load_ts``, e.g. sktime's GunPoint): a whole set of one-point
+  series per file, one demonstration per series on ``POINT_1`` (``points_database``),
+  the class strings as action names. ``.ts`` files cannot be mixed with the others.
+
+Subjects decide the predictor's cross-subject validation (``IntentionPredictor.fit``
+holds out whole subjects), so say who is who: ``subjects="folder"`` names each
+demonstration's subject after the folder its file is in (one folder per person),
+``"file"`` (default) after the file name (the loaders' default; an ``.npz`` keeps the
+subject it stores). A ``.ts`` file's series all get the subject of the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from ._data import MotionDatabase
+from ._io import load_csv, load_kinect_text, load_npz, load_ts
+from ._points import points_database
+from ._skeleton import FULL_BODY_21, KINECT_UPPER_10, POINT_1, Skeleton
+
+__all__ = ["load_database", "skeleton_named", "DEMONSTRATION_SUFFIXES"]
+
+DEMONSTRATION_SUFFIXES = (".npz", ".csv", ".txt", ".ts")
+"""The file formats ``load_database`` reads."""
+
+SUBJECT_RULES = ("file", "folder")
+
+
+def _subject(path: Path, rule: str) -> str:
+    return path.parent.resolve().name if rule == "folder" else path.stem
+
+
+def load_database(
+    paths, skeleton: Skeleton | None = None, fps: float = 15.0, subjects: str = "file"
+) -> MotionDatabase:
+    """Read demonstration files into one ``MotionDatabase``.
+
+    Args:
+      paths: file paths (str or Path), all ``.ts`` or none (module docstring).
+      skeleton: the joints the files hold (default ``KINECT_UPPER_10``; ``POINT_1`` for a
+        tracker that gives one point per frame). ``.ts`` files are always ``POINT_1``.
+      fps: frame rate, Hz (``.npz`` files carry their own).
+      subjects: "file" or "folder": what names each demonstration's subject.
+
+    Returns:
+      The database; ``meta["files"]`` lists the files read.
+
+    Raises:
+      ValueError: an unknown format or subject rule, a missing or unreadable file, ``.ts``
+        mixed with other formats or given a skeleton other than ``POINT_1``, or a file whose
+        joints do not match the skeleton (the message names the file).
+    """
+    if subjects not in SUBJECT_RULES:
+        raise ValueError(f"subjects must be one of {SUBJECT_RULES}, got {subjects!r}.")
+    if not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps must be a positive frame rate in Hz, got {fps}.")
+    files = [Path(p) for p in paths]
+    if not files:
+        raise ValueError("no demonstration files given.")
+    for f in files:
+        if f.suffix.lower() not in DEMONSTRATION_SUFFIXES:
+            raise ValueError(
+                f"{f}: unknown demonstration format {f.suffix!r}; use one of "
+                f"{', '.join(DEMONSTRATION_SUFFIXES)}."
+            )
+        if not f.is_file():
+            raise ValueError(f"no such file: {f}")
+    meta = {"files": [str(f) for f in files]}
+    n_ts = sum(f.suffix.lower() == ".ts" for f in files)
+    if n_ts:
+        if n_ts < len(files):
+            raise ValueError(
+                "a .ts file holds a whole set of series; pass .ts files alone, not mixed "
+                "with .npz, .csv or .txt demonstrations."
+            )
+        if skeleton is not None and skeleton.n_joints != 1:
+            raise ValueError(
+                f".ts series are one point per frame (POINT_1), not {skeleton.name}; "
+                "drop the skeleton or pass POINT_1."
+            )
+        series, labels, who = [], [], []
+        for f in files:
+            X, y = load_ts(f)
+            series += list(X)
+            labels += list(y)
+            who += [_subject(f, subjects)] * len(X)
+        return dataclasses.replace(
+            points_database(series, np.asarray(labels), fps=fps, subjects=who), meta=meta
+        )
+    skeleton = KINECT_UPPER_10 if skeleton is None else skeleton
+    demos = []
+    for f in files:
+        suffix, who = f.suffix.lower(), _subject(f, subjects)
+        if suffix == ".npz":
+            d = load_npz(f)
+            d = dataclasses.replace(d, subject=who) if subjects == "folder" else d
+        elif suffix == ".csv":
+            d = load_csv(f, skeleton, fps=fps, subject=who)
+        else:
+            d = load_kinect_text(f, skeleton.n_joints, fps=fps, subject=who)
+        if d.n_joints != skeleton.n_joints:
+            raise ValueError(
+                f"{f} holds {d.n_joints} joints per frame but skeleton {skeleton.name} has "
+                f"{skeleton.n_joints}; pass the matching skeleton"
+                f"{' (POINT_1 for one point per frame)' if d.n_joints == 1 else ''}."
+            )
+        demos.append(d)
+    return MotionDatabase(tuple(demos), skeleton, meta=meta)
+
+
+def skeleton_named(name: str) -> Skeleton:
+    """The skeleton preset called ``name`` (``KINECT_UPPER_10``, ``FULL_BODY_21``, ``POINT_1``)."""
+    presets = {s.name: s for s in (KINECT_UPPER_10, FULL_BODY_21, POINT_1)}
+    if name not in presets:
+        raise ValueError(f"unknown skeleton {name!r}; choose from {sorted(presets)}.")
+    return presets[name]
