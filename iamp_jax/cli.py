@@ -5,12 +5,14 @@
   the paper's tables, ours beside theirs.
 - ``iamp train DATA... --out MODEL [--skeleton POINT_1] [--subjects folder] [--test DATA...]``:
   train a predictor from demonstration files (``human.load_database``) and score it on
-  held-out ones beside the baselines.
+  held-out ones beside the baselines (``_train``).
+- ``iamp evaluate MODEL DATA... [--train DATA...]``: score a saved predictor on held-out
+  files beside the baselines.
 - ``iamp bench [NAMES]``: the benchmarks in ``bench/`` (a source checkout).
 
-``demo``, ``reproduce`` and ``train`` take ``--cache DIR`` (default: ``IAMP_CACHE_DIR``
-when set, else none): compiled programs are kept there and loaded by the next run
-(``_cache.enable_compilation_cache``; opt-in, see there why).
+``demo``, ``reproduce``, ``train`` and ``evaluate`` take ``--cache DIR`` (default:
+``IAMP_CACHE_DIR`` when set, else none): compiled programs are kept there and loaded by
+the next run (``_cache.enable_compilation_cache``; opt-in, see there why).
 
 ``demo`` and ``reproduce`` turn XLA:CPU's multi-output fusion and LLVM loop unrolling off
 for their process (``_xla.tune_xla_for_planning``; ``IAMP_XLA_TUNING=0`` keeps XLA's
@@ -91,9 +93,24 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     t.add_argument("--json", metavar="FILE", help="write the fit report and scores as JSON")
     t.add_argument("--quick", action="store_true", help="a small, fast predictor")
+    e = sub.add_parser(
+        "evaluate", help="score a saved predictor on held-out demonstration files",
+        description="Score a predictor saved by `iamp train` on held-out files, beside "
+        "constant velocity, holding still and (with --train) 1-NN DTW.",
+    )  # fmt: skip
+    e.add_argument("model", metavar="MODEL", help="a predictor saved by `iamp train`")
+    e.add_argument("data", nargs="+", help="held-out files, in `iamp train`'s formats")
+    e.add_argument(
+        "--train", nargs="+", metavar="DATA", help="the training files, for the 1-NN DTW baseline"
+    )
+    e.add_argument(
+        "--fps", type=float, default=None, help="frame rate of the files (default: the model's)"
+    )
+    e.add_argument("--subjects", default="file", choices=["file", "folder"])
+    e.add_argument("--json", metavar="FILE", help="write the scores as JSON")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
-    for cmd in (d, r, t):
+    for cmd in (d, r, t, e):
         cmd.add_argument(
             "--cache", metavar="DIR", default=os.environ.get("IAMP_CACHE_DIR") or None,
             help="keep compiled programs in DIR and reuse them in later runs "
@@ -159,64 +176,6 @@ def _reproduce(args) -> int:
     return 0
 
 
-def _train(args) -> int:
-    import time
-
-    from . import human
-    from .predict import IntentionPredictor, PredictorConfig, evaluate, format_evaluation
-
-    skeleton = None if args.skeleton is None else human.skeleton_named(args.skeleton)
-    try:
-        db = human.load_database(args.data, skeleton, fps=args.fps, subjects=args.subjects)
-        test = None
-        if args.test:
-            test = human.load_database(args.test, db.skeleton, fps=args.fps, subjects=args.subjects)
-            if tuple(test.action_names) != tuple(db.action_names)[: test.n_actions]:
-                raise ValueError(
-                    f"the test files' actions {list(test.action_names)} are not the training "
-                    f"files' {list(db.action_names)}."
-                )
-    except ValueError as e:
-        print(str(e), file=sys.stderr)
-        return 2
-    print(
-        f"{len(db)} demonstrations on {db.skeleton.name}, {len(db.subjects)} "
-        f"subject{'s' if len(db.subjects) != 1 else ''}, "
-        f"{db.n_actions} actions {list(db.action_names)}"
-    )
-    cfg = PredictorConfig(progress=True)
-    if args.quick:
-        cfg = PredictorConfig(
-            spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.0
-        )
-    t0 = time.perf_counter()
-    try:
-        pred = IntentionPredictor().fit(db, cfg)
-    except ValueError as e:
-        print(str(e), file=sys.stderr)
-        return 2
-    fit_s = time.perf_counter() - t0
-    path = pred.save(args.out)
-    n = len(pred.action_names_)
-    print(f"predictor of {n} actions trained in {fit_s:.1f} s, saved to {path}")
-    report = dict(demonstrations=len(db), subjects=list(db.subjects), fit_s=fit_s, model=str(path))
-    if test is not None:
-        print(f"scoring on {len(test)} held-out demonstrations ...")
-        try:
-            res = evaluate(pred, test, step=2, train=db, progress=True)
-        except ValueError as e:
-            print(str(e), file=sys.stderr)
-            return 2
-        print(format_evaluation(res, pred.config_.features.n_f, pred.fps_))
-        report["test"] = res
-    if args.json:
-        from ._demo import _jsonable
-
-        Path(args.json).write_text(json.dumps(_jsonable(report), indent=2))
-        print(f"report written to {args.json}")
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command in ("demo", "reproduce"):
@@ -250,7 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "reproduce":
         return _reproduce(args)
     if args.command == "train":
-        return _train(args)
+        from ._train import train_command
+
+        return train_command(args)
+    if args.command == "evaluate":
+        from ._train import evaluate_command
+
+        return evaluate_command(args)
     if args.command == "bench":
         return _bench(args.names)
     _parser().print_help()

@@ -97,6 +97,18 @@ def test_train_command_takes_point_files_and_scores_held_out_ones(tmp_path, caps
     assert got["subjects"] == [f"person{s}" for s in db.subjects]
     assert got["test"]["windows"] > 0 and np.isfinite(got["test"]["mhd_cm"])
     assert IntentionPredictor.load(model).skeleton_.name == "POINT_1"
+    # a saved model, scored again on the same held-out files: the same figures
+    again = tmp_path / "again.json"
+    assert main(["evaluate", str(model), *map(str, test), "--train", *map(str, files),
+                 "--subjects", "folder", "--json", str(again)]) == 0  # fmt: skip
+    assert "1-NN DTW" in capsys.readouterr().out
+    res = json.loads(again.read_text())["test"]
+    for key in ("windows", "mhd_cm", "mhd_cv_cm", "action_acc", "action_acc_1nn_dtw"):
+        assert res[key] == pytest.approx(got["test"][key], rel=1e-5), key
+    assert main(["evaluate", str(model), str(test[0])]) == 0
+    assert "pass them with --train" in capsys.readouterr().out
+    assert main(["evaluate", str(tmp_path / "missing.npz"), str(test[0])]) == 2
+    capsys.readouterr()
     # the demo's person is tracked as KINECT_UPPER_10: a one-point model is refused
     assert main(["demo", "--quick", "--model", str(model), "--out", str(tmp_path / "d")]) == 2
     assert "predicts the POINT_1 skeleton" in capsys.readouterr().err

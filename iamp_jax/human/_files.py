@@ -42,7 +42,11 @@ def _subject(path: Path, rule: str) -> str:
 
 
 def load_database(
-    paths, skeleton: Skeleton | None = None, fps: float = 15.0, subjects: str = "file"
+    paths,
+    skeleton: Skeleton | None = None,
+    fps: float = 15.0,
+    subjects: str = "file",
+    action_names=None,
 ) -> MotionDatabase:
     """Read demonstration files into one ``MotionDatabase``.
 
@@ -52,6 +56,10 @@ def load_database(
         tracker that gives one point per frame). ``.ts`` files are always ``POINT_1``.
       fps: frame rate, Hz (``.npz`` files carry their own).
       subjects: "file" or "folder": what names each demonstration's subject.
+      action_names: optional action names, index by index (a fitted predictor's
+        ``action_names_``, to read test files the way it was trained): a ``.ts`` file's
+        class strings are looked up in them, and the other formats' int labels must lie
+        below their count. Default: a ``.ts`` set's sorted classes, else ``action_<k>``.
 
     Returns:
       The database; ``meta["files"]`` lists the files read.
@@ -95,9 +103,10 @@ def load_database(
             series += list(X)
             labels += list(y)
             who += [_subject(f, subjects)] * len(X)
-        return dataclasses.replace(
-            points_database(series, np.asarray(labels), fps=fps, subjects=who), meta=meta
+        db = points_database(
+            series, np.asarray(labels), fps=fps, subjects=who, action_names=action_names
         )
+        return dataclasses.replace(db, meta=meta)
     skeleton = KINECT_UPPER_10 if skeleton is None else skeleton
     demos = []
     for f in files:
@@ -116,7 +125,7 @@ def load_database(
                 f"{' (POINT_1 for one point per frame)' if d.n_joints == 1 else ''}."
             )
         demos.append(d)
-    return MotionDatabase(tuple(demos), skeleton, meta=meta)
+    return MotionDatabase(tuple(demos), skeleton, tuple(action_names or ()), meta=meta)
 
 
 def skeleton_named(name: str) -> Skeleton:
