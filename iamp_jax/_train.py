@@ -36,15 +36,9 @@ def _load_like(paths, pred, fps, subjects):
     """Test files read the way ``pred`` was trained: its skeleton and action names."""
     from . import human
 
-    db = human.load_database(
+    return human.load_database(
         paths, pred.skeleton_, fps=fps, subjects=subjects, action_names=pred.action_names_
     )
-    if db.skeleton.n_joints != pred.skeleton_.n_joints:
-        raise ValueError(
-            f"the files hold {db.skeleton.name} ({db.skeleton.n_joints} joints); the model "
-            f"predicts {pred.skeleton_.name} ({pred.skeleton_.n_joints})."
-        )
-    return db
 
 
 def _score(pred, test, train, report: dict) -> None:

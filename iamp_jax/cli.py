@@ -106,7 +106,10 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--fps", type=float, default=None, help="frame rate of the files (default: the model's)"
     )
-    e.add_argument("--subjects", default="file", choices=["file", "folder"])
+    e.add_argument(
+        "--subjects", default="file", choices=["file", "folder"],
+        help="name each demonstration's subject after its file (default) or its folder",
+    )  # fmt: skip
     e.add_argument("--json", metavar="FILE", help="write the scores as JSON")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
