@@ -83,11 +83,6 @@ def _parser() -> argparse.ArgumentParser:
         "per frame; .ts files are always POINT_1)",
     )  # fmt: skip
     t.add_argument(
-        "--subjects", default="file", choices=["file", "folder"],
-        help="name each demonstration's subject after its file (default) or its folder (one "
-        "folder per person); the predictor validates across subjects",
-    )  # fmt: skip
-    t.add_argument(
         "--test", nargs="+", metavar="DATA",
         help="held-out files to score the predictor on, beside the baselines",
     )  # fmt: skip
@@ -106,13 +101,15 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--fps", type=float, default=None, help="frame rate of the files (default: the model's)"
     )
-    e.add_argument(
-        "--subjects", default="file", choices=["file", "folder"],
-        help="name each demonstration's subject after its file (default) or its folder",
-    )  # fmt: skip
     e.add_argument("--json", metavar="FILE", help="write the scores as JSON")
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
+    for cmd in (t, e):
+        cmd.add_argument(
+            "--subjects", default="file", choices=["file", "folder"],
+            help="name each demonstration's subject after its file (default) or its folder "
+            "(one folder per person); the predictor validates across subjects",
+        )  # fmt: skip
     for cmd in (d, r, t, e):
         cmd.add_argument(
             "--cache", metavar="DIR", default=os.environ.get("IAMP_CACHE_DIR") or None,
