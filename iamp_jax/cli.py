@@ -71,7 +71,8 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     t.add_argument(
         "data", nargs="+",
-        help=".npz, .csv (the skeleton's joint columns), Kinect .txt, or UCR/UEA .ts series",
+        help=".npz, .csv (the skeleton's joint columns), Kinect .txt, or UCR/UEA .ts series; "
+        "a folder stands for the files under it",
     )  # fmt: skip
     t.add_argument("--out", required=True, metavar="MODEL", help="where to save (.npz)")
     t.add_argument(
@@ -94,7 +95,7 @@ def _parser() -> argparse.ArgumentParser:
         "constant velocity, holding still and (with --train) 1-NN DTW.",
     )  # fmt: skip
     e.add_argument("model", metavar="MODEL", help="a predictor saved by `iamp train`")
-    e.add_argument("data", nargs="+", help="held-out files, in `iamp train`'s formats")
+    e.add_argument("data", nargs="+", help="held-out files or folders, in `iamp train`'s formats")
     e.add_argument(
         "--train", nargs="+", metavar="DATA", help="the training files, for the 1-NN DTW baseline"
     )

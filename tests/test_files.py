@@ -115,3 +115,20 @@ def test_train_command_takes_point_files_and_scores_held_out_ones(tmp_path, caps
     # the default skeleton cannot read one-point files: a clear message, exit 2
     assert main(["train", *map(str, files), "--out", str(model)]) == 2
     assert "lacks columns" in capsys.readouterr().err
+
+
+def test_a_folder_stands_for_the_demonstration_files_under_it(tmp_path):
+    db, files = _point_files(tmp_path / "rec")
+    (tmp_path / "rec" / "notes.md").write_text("not a demonstration")
+    hidden = tmp_path / "rec" / ".trash"
+    hidden.mkdir()
+    human.save_csv(db[0], human.POINT_1, hidden / "old.csv")
+    got = human.load_database([tmp_path / "rec"], human.POINT_1, fps=db[0].fps, subjects="folder")
+    assert got.meta["files"] == sorted(str(f) for f in files)
+    want = human.load_database(sorted(files), human.POINT_1, fps=db[0].fps, subjects="folder")
+    assert got.subjects == want.subjects and len(set(got.subjects)) == 2
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a.positions, b.positions)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="holds no demonstration files"):
+        human.load_database([tmp_path / "empty"])

@@ -15,6 +15,10 @@ holds out whole subjects), so say who is who: ``subjects="folder"`` names each
 demonstration's subject after the folder its file is in (one folder per person),
 ``"file"`` (default) after the file name (the loaders' default; an ``.npz`` keeps the
 subject it stores). A ``.ts`` file's series all get the subject of the file.
+
+A folder in ``paths`` stands for every demonstration file under it (recursively, in
+sorted order, hidden names skipped), so ``load_database(["recordings"],
+subjects="folder")`` reads a tree of one folder per person.
 """
 
 from __future__ import annotations
@@ -41,6 +45,28 @@ def _subject(path: Path, rule: str) -> str:
     return path.parent.resolve().name if rule == "folder" else path.stem
 
 
+def _expand(paths) -> list[Path]:
+    """The files ``paths`` name: a folder gives the demonstration files under it."""
+    files = []
+    for p in map(Path, paths):
+        if not p.is_dir():
+            files.append(p)
+            continue
+        found = sorted(
+            f
+            for f in p.rglob("*")
+            if f.is_file()
+            and f.suffix.lower() in DEMONSTRATION_SUFFIXES
+            and not any(part.startswith(".") for part in f.relative_to(p).parts)
+        )
+        if not found:
+            raise ValueError(
+                f"folder {p} holds no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)})."
+            )
+        files += found
+    return files
+
+
 def load_database(
     paths,
     skeleton: Skeleton | None = None,
@@ -51,7 +77,8 @@ def load_database(
     """Read demonstration files into one ``MotionDatabase``.
 
     Args:
-      paths: file paths (str or Path), all ``.ts`` or none (module docstring).
+      paths: file or folder paths (str or Path); the files all ``.ts`` or none (module
+        docstring). A folder stands for the demonstration files under it.
       skeleton: the joints the files hold (default ``KINECT_UPPER_10``; ``POINT_1`` for a
         tracker that gives one point per frame). ``.ts`` files are always ``POINT_1``.
       fps: frame rate, Hz (``.npz`` files carry their own).
@@ -65,7 +92,8 @@ def load_database(
       The database; ``meta["files"]`` lists the files read.
 
     Raises:
-      ValueError: an unknown format or subject rule, a missing or unreadable file, ``.ts``
+      ValueError: an unknown format or subject rule, a missing or unreadable file, a
+        folder without demonstration files, ``.ts``
         mixed with other formats or given a skeleton other than ``POINT_1``, or a file whose
         joints do not match the skeleton (the message names the file).
     """
@@ -73,7 +101,7 @@ def load_database(
         raise ValueError(f"subjects must be one of {SUBJECT_RULES}, got {subjects!r}.")
     if not np.isfinite(fps) or fps <= 0:
         raise ValueError(f"fps must be a positive frame rate in Hz, got {fps}.")
-    files = [Path(p) for p in paths]
+    files = _expand(paths)
     if not files:
         raise ValueError("no demonstration files given.")
     for f in files:
