@@ -311,6 +311,24 @@ def test_closed_loop_that_ignores_the_person_is_the_straight_line_baseline(train
     assert np.isfinite(m["min_distance_m"]) and np.isfinite(m["smoothness"])
 
 
+def test_the_last_delivery_counts_once_the_arm_rests_at_home():
+    """On 2x2 the home pose holds the flange 12.7 cm from where objects 5 and 6 are
+    released, within ``clear_m``: with one of them fetched last, the gripper never
+    withdrew far enough, and the person waited for it until the episode timed out."""
+    sc = sim.scenario("2x2")
+    pred, _ = sim.train_predictor(sc, sim.ReproduceConfig.quick(train_subjects=2, train_demos=1))
+    ws = sim.workspace(sc.task, "iiwa14")
+    order = [1, 5, 2, 6]  # 6 last
+    cfg = sim.LoopConfig(delta=sc.delta, prediction=False, avoid=False, max_time_s=60.0)
+    ep = sim.run_episode(
+        ws, pred, sc.task_order, subject=synthetic.draw_subject(ws.task, seed=10_002),
+        choose=lambda p, options: next(a for a in order if a in options), config=cfg, seed=2,
+    )  # fmt: skip
+    assert [f["action"] for f in ep.fetches] == order
+    assert all("delivered_s" in d and d["grasped_s"] is not None for d in ep.deliveries)
+    assert ep.metrics["finished"] and ep.metrics["completion_s"] < 60.0
+
+
 def test_closed_loop_with_position_control(trained):
     """MuJoCo's actuators execute the track: the executed motion is MuJoCo's, within a
     few centiradians of the committed track, and nothing compiles in the loop."""

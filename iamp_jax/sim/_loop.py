@@ -170,7 +170,10 @@ class LoopConfig:
     """An object counts as delivered, for the person and for the task-aware prediction,
     once the gripper has released it and moved this far from where it let go, m: the
     person waits for the gripper to withdraw before reaching under it (paper VII: "the
-    human waits till the robot delivers the object"). 0: from the release on, so that
+    human waits till the robot delivers the object"); or once every object is fetched
+    and the arm rests at home. (On 2x2 and 2x4, home holds the flange 12.7 cm from
+    where it releases objects 5 and 6: when one of them came last, the person used to
+    wait for it until the episode timed out.) 0: from the release on, so that
     the person may reach for it under the gripper while it still dwells there (the
     tables' earlier runs were measured so). With the timing rules below, 1x4 (one
     task policy) went from 0 to 0.15 as follows, eq. 12 with prediction (without): seeds
@@ -573,6 +576,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))
         delivering = phase is not None and phase.get("what") == "place"
         goal = ws.targets[ids.index(phase["obj"])] if delivering else None
+        # every object fetched and the arm at rest at home: nothing will move near the
+        # last release again, though home may lie within clear_m of it
+        parked = phase is None and not queue and len(fetched) == A
         for n, tau in enumerate(phys):
             for ev in [e for e in events if e[0] <= tau + 1e-9]:
                 events.remove(ev)
@@ -583,7 +589,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     released[ev[2]] = flanges[n]
                     handover[ev[2]] = dict(obj=int(ev[2]), released_s=float(tau))
             for a, at in released.items():
-                if a not in delivered and np.linalg.norm(flanges[n] - at) >= cfg.clear_m - 1e-9:
+                away = np.linalg.norm(flanges[n] - at) >= cfg.clear_m - 1e-9
+                if a not in delivered and (away or parked):
                     delivered.add(a)
                     handover[a]["delivered_s"] = float(tau)
             person.advance(
@@ -614,8 +621,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         t = t_next
         bar.update(dt)
         done = person.completion_time()
-        robot_idle = phase is None and not queue and len(fetched) == A
-        if done is not None and t >= done and robot_idle:
+        if done is not None and t >= done and parked:
             break
     bar.close()
     wall = time.perf_counter() - wall0
