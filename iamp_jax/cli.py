@@ -36,6 +36,8 @@ _BENCHES = (
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .human._files import SKELETON_NAMES, SUBJECT_RULES
+
     p = argparse.ArgumentParser(
         prog="iamp",
         description="Intention-aware motion planning in JAX (iamp-jax).",
@@ -79,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
         "--fps", type=float, default=15.0, help="frame rate of .csv, .txt and .ts files, Hz"
     )
     t.add_argument(
-        "--skeleton", default=None, choices=["KINECT_UPPER_10", "FULL_BODY_21", "POINT_1"],
+        "--skeleton", default=None, choices=SKELETON_NAMES,
         help="the joints the files hold (default KINECT_UPPER_10; POINT_1 for one point "
         "per frame; .ts files are always POINT_1)",
     )  # fmt: skip
@@ -107,7 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
     for cmd in (t, e):
         cmd.add_argument(
-            "--subjects", default="file", choices=["file", "folder"],
+            "--subjects", default="file", choices=SUBJECT_RULES,
             help="name each demonstration's subject after its file (default) or its folder "
             "(one folder per person); the predictor validates across subjects",
         )  # fmt: skip

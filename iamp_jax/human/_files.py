@@ -39,6 +39,11 @@ DEMONSTRATION_SUFFIXES = (".npz", ".csv", ".txt", ".ts")
 """The file formats ``load_database`` reads."""
 
 SUBJECT_RULES = ("file", "folder")
+"""What names each demonstration's subject (``load_database(subjects=)``)."""
+
+_PRESETS = {s.name: s for s in (KINECT_UPPER_10, FULL_BODY_21, POINT_1)}
+SKELETON_NAMES = tuple(_PRESETS)
+"""The skeleton presets ``skeleton_named`` knows."""
 
 
 def _subject(path: Path, rule: str) -> str:
@@ -158,7 +163,6 @@ def load_database(
 
 def skeleton_named(name: str) -> Skeleton:
     """The skeleton preset called ``name`` (``KINECT_UPPER_10``, ``FULL_BODY_21``, ``POINT_1``)."""
-    presets = {s.name: s for s in (KINECT_UPPER_10, FULL_BODY_21, POINT_1)}
-    if name not in presets:
-        raise ValueError(f"unknown skeleton {name!r}; choose from {sorted(presets)}.")
-    return presets[name]
+    if name not in _PRESETS:
+        raise ValueError(f"unknown skeleton {name!r}; choose from {sorted(_PRESETS)}.")
+    return _PRESETS[name]
