@@ -221,3 +221,22 @@ def test_config_validation():
         PredictorConfig(unseen_weight=1.5)
     with pytest.raises(ValueError, match="calibration_levels"):
         dataclasses.replace(CFG, calibration_levels=(0.9, 1.0))
+    with pytest.raises(ValueError, match="spgp_variance"):
+        PredictorConfig(spgp_variance="loo")
+
+
+def test_spgp_variance_scales_widen_only_the_motion_part(fitted):
+    """The SPGP channel scales (left-out training subjects) are >= 1 and multiply only
+    the SPGP variance; "none" gives the FITC variance and the same mean."""
+    pred, test = fitted
+    spgp = next(iter(pred.models_.values())).spgp
+    assert spgp.var_scale is not None and np.all(np.asarray(spgp.var_scale) >= 1.0)
+    db = synthetic.table_task(seed=1, order="0->1->2->3", n_subjects=10, demos_per_subject=1)
+    train, _ = db.split_by_subject([f"s{k:02d}" for k in range(3, 10)])  # as in ``fitted``
+    plain = IntentionPredictor().fit(train, dataclasses.replace(CFG, spgp_variance="none"))
+    assert next(iter(plain.models_.values())).spgp.var_scale is None
+    d, pos, valid = _window(test)
+    a = pred.predict(pos, [0, 0, 0, 0], valid=valid)
+    b = plain.predict(pos, [0, 0, 0, 0], valid=valid)
+    np.testing.assert_allclose(np.asarray(a.mean), np.asarray(b.mean), atol=1e-5)
+    assert np.all(np.asarray(a.var) >= np.asarray(b.var) * (1 - 1e-5))

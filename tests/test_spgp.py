@@ -100,3 +100,66 @@ def test_bad_input(sine):
         SPGP(kernel="gak", learn_pseudo=True)
     with pytest.raises(ValueError, match="fitted on"):
         m.predict(np.zeros((3, 2)))
+
+
+def _two_noise_levels(n, seed):
+    """One function on two channels with noise sd 0.05 and 0.5 (shared standardised noise
+    cannot fit both)."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-3, 3, (n, 2))
+    f = np.sin(X[:, 0]) + 0.5 * X[:, 1]
+    return X, np.stack([f + 0.05 * rng.normal(size=n), f + 0.5 * rng.normal(size=n)], 1)
+
+
+def test_group_loo_scale_equals_dense_conditioning(x64):
+    X, Y = _two_noise_levels(48, 3)
+    groups = np.repeat(np.arange(8), 6)
+    m = SPGP(kernel="se", n_pseudo=16, steps=60, variance_scale="group_loo")
+    m.fit(X, Y, groups=groups)
+    p = m.params_
+    amp, ls = float(np.exp(p.log_amp)), float(np.exp(p.log_width))
+    Xs = (X - np.asarray(p.x_mean, np.float64)) / np.asarray(p.x_scale, np.float64)
+    Ys = (Y - Y.mean(0)) / Y.std(0)
+    Z = np.asarray(p.Z, np.float64)
+
+    def k(a, b):
+        return amp * np.exp(-0.5 * ((a[:, None] - b[None]) ** 2).sum(-1) / ls**2)
+
+    Kuu = k(Z, Z) + 1e-6 * amp * np.eye(len(Z))
+    Qff = k(Xs, Z) @ np.linalg.solve(Kuu, k(Z, Xs))
+    C = Qff + np.diag(amp - np.diag(Qff) + m.noise_var_)  # the FITC prior of the rows
+    z2 = np.zeros_like(Ys)
+    for g in range(8):
+        b, r = groups == g, groups != g
+        mean = C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], Ys[r])
+        cov = C[np.ix_(b, b)] - C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], C[np.ix_(r, b)])
+        z2[b] = (Ys[b] - mean) ** 2 / np.diag(cov)[:, None]
+    np.testing.assert_allclose(m.var_scale_, np.maximum(1.0, z2.mean(0)), rtol=1e-4)
+    assert m.var_scale_[0] == 1.0 and m.var_scale_[1] > 1.5  # the noisy channel widens
+
+
+def test_group_loo_scale_calibrates_the_noisy_channel_on_new_data():
+    X, Y = _two_noise_levels(300, 4)
+    Xn, Yn = _two_noise_levels(2000, 5)
+    plain = SPGP(kernel="se", n_pseudo=30, steps=100).fit(X, Y)
+    scaled = SPGP(kernel="se", n_pseudo=30, steps=100, variance_scale="group_loo").fit(X, Y)
+    assert plain.params_.var_scale is None and np.all(plain.var_scale_ == 1)
+    m0, v0 = plain.predict(Xn, noise=True)
+    m1, v1 = scaled.predict(Xn, noise=True)
+    np.testing.assert_allclose(m0, m1, atol=1e-6)  # the mean is untouched
+    np.testing.assert_allclose(v1, v0 * scaled.var_scale_, rtol=1e-5)
+    inside = lambda m, v: np.mean(np.abs(Yn - m) <= 1.96 * np.sqrt(v), axis=0)  # noqa: E731
+    before, after = inside(m0, v0), inside(m1, v1)
+    assert before[1] < 0.9  # one shared noise is too narrow for the noisy channel
+    assert 0.93 < after[1] < 0.98, after  # 300 rows estimate the scale to about 10 %
+    assert after[0] == before[0] and after[0] > 0.97  # the floor of 1 keeps the quiet one
+
+
+def test_group_loo_needs_two_groups(sine):
+    X, Y, _ = sine
+    with pytest.raises(ValueError, match="variance_scale must be"):
+        SPGP(variance_scale="cv")
+    with pytest.raises(ValueError, match="groups must have shape"):
+        SPGP(kernel="se", variance_scale="group_loo").fit(X, Y, groups=np.zeros(3))
+    with pytest.raises(ValueError, match="at least two groups"):
+        SPGP(kernel="se", variance_scale="group_loo").fit(X, Y, groups=np.zeros(len(X)))

@@ -43,7 +43,9 @@ the joint will be (the noise-free truth), per channel, not the posterior of the 
     var_k = s_k (latent_k + noise + D(age)) + sensing                    (frame k < n_f)
 
 - ``latent_k + noise``: the SPGP predictive variance of the displacement target (eq. 2,
-  ``spgp_predict(..., noise=True)``), the learned noise ``noise_var_`` included;
+  ``spgp_predict(..., noise=True)``), the learned noise ``noise_var_`` included, times
+  the SPGP's per-channel scale (>= 1) from leave-one-subject-out predictions
+  (``PredictorConfig.spgp_variance``);
 - ``sensing``: per joint and axis, the variance of the current (anchor) pose about the
   truth, since the prediction is a displacement from it. Estimated at ``fit`` from the
   training truth: the spread of ``observed - truth`` about each subject's mean per joint
@@ -91,8 +93,9 @@ from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
-PREDICTOR_FORMAT_VERSION = 4
-"""4: the IVM's current-pose kernel term (import vectors, weight, bandwidth);
+PREDICTOR_FORMAT_VERSION = 5
+"""5: per-channel SPGP variance scales (``PredictorConfig.spgp_variance``);
+4: the IVM's current-pose kernel term (import vectors, weight, bandwidth);
 3: window-only features with relative positions, the damped-velocity prior (gains);
 2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
 _KIND = "iamp_jax.IntentionPredictor"
@@ -108,6 +111,11 @@ class PredictorConfig:
     spgp_kernel: str = "se"
     """"se" on flattened windows (default, 8x faster to train) or "gak"."""
     spgp_steps: int = 100
+    spgp_variance: str = "group_loo"
+    """"group_loo" (default): each SPGP output channel's variance scaled by its error on
+    the training subjects left out one at a time (``SPGP(variance_scale="group_loo")``;
+    recordings stand in when there is one subject); "none": the FITC variance, one
+    standardised noise for every channel and lead time."""
     ivm_kernel: str = "gak"
     ivm_sigma: float | None = None
     ivm_lam: float | None = None
@@ -149,6 +157,10 @@ class PredictorConfig:
     """Per-axis jitter sigma on body and hand joints, m, used when the data has no truth."""
 
     def __post_init__(self):
+        if self.spgp_variance not in ("none", "group_loo"):
+            raise ValueError(
+                f"spgp_variance must be 'none' or 'group_loo', got {self.spgp_variance!r}."
+            )
         if not 0 <= self.unseen_weight < 1:
             raise ValueError(f"unseen_weight must lie in [0, 1), got {self.unseen_weight}.")
         if not 0 < self.calibration_holdout < 1:
@@ -263,6 +275,14 @@ def _pad_stack(params: list[SPGPParams]) -> SPGPParams:
 
 
 _SIZE_BUCKET = 16
+
+
+def _left_out_groups(subject, demo) -> np.ndarray | None:
+    """What a new input is new in: subjects if two or more, else recordings, else rows."""
+    for g in (subject, demo):
+        if len(np.unique(g)) >= 2:
+            return np.asarray(g)
+    return None
 
 
 def _balanced(idx, labels, n_max: int, rng) -> np.ndarray:
@@ -399,7 +419,8 @@ class IntentionPredictor:
                     steps=cfg.spgp_steps,
                     standardize=groups,
                     seed=cfg.seed,
-                ).fit(X, resid[sel])
+                    variance_scale=cfg.spgp_variance,
+                ).fit(X, resid[sel], groups=_left_out_groups(subject[sel], W.demo[sel]))
                 spgps.append(m.params_)
                 times["spgp_s"] += time.perf_counter() - t0
                 template = template or m.params_
@@ -590,6 +611,7 @@ class IntentionPredictor:
                     ivm_shift=m.ivm is not None and m.ivm.logit_shift is not None,
                     ivm_now_frames=None if m.ivm is None else m.ivm.now_frames,
                     spgp_kernel=m.spgp.kernel,
+                    spgp_var_scale=m.spgp.var_scale is not None,
                 )
             )
         header = dict(
@@ -662,7 +684,10 @@ def _template(st) -> _StateModel:
         if st["has_ivm"]
         else None
     )
-    spgp = SPGPParams(z, z, z, z, z, z, z, z, z, noise_var=z, kernel=st["spgp_kernel"])
+    scale = z if st.get("spgp_var_scale") else None
+    spgp = SPGPParams(
+        z, z, z, z, z, z, z, z, z, noise_var=z, var_scale=scale, kernel=st["spgp_kernel"]
+    )
     return _StateModel(ivm, z, spgp, z, z)
 
 

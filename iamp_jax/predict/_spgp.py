@@ -20,6 +20,20 @@ kernel they are optimised too. Prediction is precomputed down to two matrix prod
 is the latent variance (of the mean function); ``spgp_predict(..., noise=True)`` adds the
 learned noise variance and gives the predictive variance of a new observation.
 
+The outputs share one noise variance in standardised units, but channels differ in how
+predictable they are (a displacement 1 frame ahead against one 30 frames ahead). With
+``variance_scale="group_loo"`` each channel p gets a scale
+
+    kappa_p = max(1, mean_i (y_ip - m_ip)^2 / v_i),
+
+from leave-one-group-out predictions with the fitted hyperparameters and pseudo-inputs:
+``m_B`` and ``v_B`` are the moments of the rows of group B given all other rows under the
+FITC prior ``C = Q_ff + diag(nu)``, in closed form ``y_B - m_B = (C^-1)_BB^-1 (C^-1 y)_B``,
+``cov_B = (C^-1)_BB^-1`` (Woodbury; no refit). Groups are what a new input will be new
+in (a subject, a recording; default: each row). kappa multiplies the latent and noise
+variance alike, the maximum-likelihood form of a per-channel amplitude; the floor of 1
+keeps the fitted variance as the narrowest.
+
 Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
 for all channels, or one per group of channels) and may be ragged (a list of series, or
 ``lengths``): the "gak" kernel aligns them as they are; the "se" kernel takes them
@@ -70,6 +84,9 @@ class SPGPParams:
     """(M, M) predictive variance matrix."""
     noise_var: jax.Array | None = None
     """() learned noise variance of the standardised outputs (floor included)."""
+    var_scale: jax.Array | None = None
+    """(P,) per-channel multiplier of the predictive variance (``SPGP(variance_scale=)``;
+    None: 1)."""
     Z_lengths: jax.Array | None = None
     """(M,) int lengths of ragged GAK pseudo-inputs (None: all full length)."""
     kernel: str = field(metadata=dict(static=True), default="gak")
@@ -129,7 +146,29 @@ def spgp_predict(params: SPGPParams, X, noise: bool = False, lengths=None, pseud
         if params.noise_var is None:
             raise ValueError("these SPGPParams carry no noise_var; refit the SPGP.")
         latent = latent + params.noise_var
-    return mean * params.y_scale + params.y_mean, latent[:, None] * params.y_scale**2
+    var = latent[:, None] * params.y_scale**2
+    if params.var_scale is not None:
+        var = var * params.var_scale
+    return mean * params.y_scale + params.y_mean, var
+
+
+def _group_loo_scale(nu, G, Kuf_nu, Ys, W, groups) -> np.ndarray:
+    """(P,) kappa_p of the module docstring, float64 numpy.
+
+    nu (N,), G (M, N) with ``C^-1 = diag(1/nu) - G^T G``, Kuf_nu (M, N) = K_uf diag(1/nu),
+    Ys (N, P) standardised targets, W (M, P) the predictive weights
+    (``(K_uu + K_uf diag(1/nu) K_fu)^-1 K_uf diag(1/nu) y``), groups (N,).
+    """
+    alpha = Ys / nu[:, None] - Kuf_nu.T @ W  # C^-1 y (Woodbury), (N, P)
+    z2 = np.zeros_like(Ys)
+    for g in np.unique(groups):
+        b = np.flatnonzero(groups == g)
+        P_bb = np.diag(1.0 / nu[b]) - G[:, b].T @ G[:, b]  # (C^-1)_BB
+        L = np.linalg.cholesky(0.5 * (P_bb + P_bb.T))
+        cov = np.linalg.inv(L).T @ np.linalg.inv(L)  # (C^-1)_BB^-1
+        r = cov @ alpha[b]  # y_B - m_B
+        z2[b] = r**2 / np.diag(cov)[:, None]
+    return np.maximum(1.0, z2.mean(0))
 
 
 def _farthest_points(X, M, seed):
@@ -198,6 +237,9 @@ class SPGP:
         (default: the longest training series).
       progress: unused (kept for compatibility; the optimiser is one compiled scan).
       seed: seed of the pseudo-input choice.
+      variance_scale: "none" (default, the FITC variance) or "group_loo" (a per-channel
+        scale from leave-one-group-out predictions; see the module docstring and
+        ``fit(groups=)``). ``var_scale_`` holds the (P,) scales.
     """
 
     def __init__(
@@ -213,9 +255,14 @@ class SPGP:
         resample_length=None,
         progress=False,
         seed=0,
+        variance_scale="none",
     ):
         if kernel not in ("gak", "se"):
             raise ValueError(f"kernel must be 'gak' or 'se', got {kernel!r}.")
+        if variance_scale not in ("none", "group_loo"):
+            raise ValueError(
+                f"variance_scale must be 'none' or 'group_loo', got {variance_scale!r}."
+            )
         if learn_pseudo and kernel != "se":
             raise ValueError("learn_pseudo=True needs kernel='se'.")
         if standardize is True:
@@ -230,7 +277,7 @@ class SPGP:
         )
         self.learn_pseudo, self.sigma_grid, self.noise_floor = learn_pseudo, sigma_grid, noise_floor
         self.standardize, self.resample_length = standardize, resample_length
-        self.progress, self.seed = progress, seed
+        self.progress, self.seed, self.variance_scale = progress, seed, variance_scale
 
     def _inputs(self, X, lengths=None, name="X", fit=False):
         """(X, lengths) ready for the kernel: padded series ("gak") or vectors ("se")."""
@@ -250,7 +297,7 @@ class SPGP:
         X = resample(X, lengths, self.resample_length_)
         return X.reshape(len(X), -1), None
 
-    def fit(self, X, Y, lengths=None):
+    def fit(self, X, Y, lengths=None, groups=None):
         """Fit on inputs and targets.
 
         Args:
@@ -258,6 +305,9 @@ class SPGP:
             resampling), or (N, D) vectors ("se").
           Y: (N,) or (N, P) targets.
           lengths: optional (N,) lengths of ragged windows padded to T.
+          groups: optional (N,) group labels for ``variance_scale="group_loo"`` (rows of
+            one group are left out together; overlapping windows of one recording belong
+            together). Default: each row its own group. At least two groups.
         """
         if self.kernel == "se" and isinstance(X, np.ndarray) and X.ndim == 3 and lengths is None:
             self.resample_length_ = X.shape[1]
@@ -270,6 +320,15 @@ class SPGP:
             raise ValueError("SPGP needs at least two training points.")
         if not np.all(np.isfinite(Y)):
             raise ValueError("Y contains NaN or inf.")
+        if groups is not None:
+            groups = np.asarray(groups)
+            if groups.shape != (len(X),):
+                raise ValueError(f"groups must have shape ({len(X)},), got {groups.shape}.")
+            if self.variance_scale == "group_loo" and len(np.unique(groups)) < 2:
+                raise ValueError(
+                    "variance_scale='group_loo' needs at least two groups; pass groups=None "
+                    "to leave out one row at a time."
+                )
         mode = self.standardize
         if not isinstance(mode, str) and self.kernel == "se" and len(mode) != X.shape[-1]:
             mode = np.tile(np.asarray(mode), X.shape[-1] // len(mode))  # groups per frame
@@ -311,8 +370,14 @@ class SPGP:
                 if best is None or lml > best[2]:
                     best = (theta, Z, lml)
             theta, Z, lml = best
-            W, Q = self._predictive(Xs, Ys, Z, theta, lz, lengths)
+            W, Q, loo = self._predictive(Xs, Ys, Z, theta, lz, lengths)
+            scale = None
+            if self.variance_scale == "group_loo":
+                scale = _group_loo_scale(
+                    *loo, Ys, W, np.arange(len(Xs)) if groups is None else groups
+                )
         f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
+        self.var_scale_ = np.ones(Ys.shape[1]) if scale is None else scale
         self.log_marginal_likelihood_ = float(lml)
         self.noise_var_ = float(np.exp(theta["log_noise"]) + self.noise_floor)
         self.params_ = SPGPParams(
@@ -326,6 +391,7 @@ class SPGP:
             W=f32(W),
             Q=f32(Q),
             noise_var=f32(self.noise_var_),
+            var_scale=None if scale is None else f32(scale),
             Z_lengths=None if lz is None else jnp.asarray(lz, jnp.int32),
             kernel=self.kernel,
         )
@@ -345,7 +411,9 @@ class SPGP:
         W = cho_solve((Ls, True), Kuf @ (jnp.asarray(Ys) / nu[:, None]))
         I = jnp.eye(M)
         Q = cho_solve((Luu, True), I) - cho_solve((Ls, True), I)
-        return np.asarray(W), np.asarray(0.5 * (Q + Q.T))
+        G = solve_triangular(Ls, Kuf / nu, lower=True)  # (M, N): C^-1 = diag(1/nu) - G^T G
+        loo = (np.asarray(nu), np.asarray(G), np.asarray(Kuf / nu))
+        return np.asarray(W), np.asarray(0.5 * (Q + Q.T)), loo
 
     def _check_fitted(self):
         if not hasattr(self, "params_"):
