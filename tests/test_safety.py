@@ -217,6 +217,26 @@ def test_brake_shares_the_compiled_check_with_verify():
     np.testing.assert_array_equal(np.asarray(b.check.bound_checks), np.asarray(ref.bound_checks))
 
 
+def test_a_joint_near_its_limit_brakes_on_its_own_and_stays_within_it():
+    # a4 moving at -0.5 rad/s, 14 mm from its limit (-2.0944 rad), while a1 at 1.4 rad/s
+    # sets the common stop time (0.18 s): stopping with a1 would carry a4 23 mm past the
+    # limit (the closed loop once planned from there and failed). a4 stops on its own,
+    # at 8.7 rad/s^2 (within its 11.36).
+    robot = iamp.robot.iiwa14()
+    T = 7
+    q0 = np.array([0.0, 0.6, 0.0, -2.08, 0.0, 0.8, 0.0])
+    qd = np.array([1.4, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0])
+    p = PlanningProblem.create(robot, q0, q0, n_waypoints=T, duration=0.6, qd_start=qd)
+    b = brake(p, PlannerConfig(n_waypoints=T))
+    q = np.asarray(b.trajectory, np.float64)
+    lo = np.asarray(robot.q_limits)[3, 0]
+    assert np.all(q[:, 3] >= lo - 1e-6) and q[-1, 3] == pytest.approx(lo, abs=1e-4)
+    assert bool(b.check.limits_ok)
+    t_s = 1.4 / (0.9 * float(robot.a_limits[0]))
+    assert float(b.stop_time) == pytest.approx(t_s, rel=1e-5)  # a1 still sets it
+    np.testing.assert_allclose(q[-1, 0], q0[0] + 1.4 * t_s / 2, atol=1e-5)
+
+
 @pytest.mark.slow
 def test_braking_within_limits_and_reports_unsafe():
     robot = iamp.robot.iiwa14()

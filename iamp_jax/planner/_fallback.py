@@ -3,7 +3,8 @@
 The paper's robot waits when planning fails. Stopping takes time and distance at finite
 acceleration, so an instant hold of the current pose is not what a real arm executes.
 ``brake`` decelerates every joint uniformly from the start velocity to rest, all joints
-stopping together at ``t_s = max_j |qd_j| / (f a_j)`` (f = ``limit_fraction``), then holds.
+stopping together at ``t_s = max_j |qd_j| / (f a_j)`` (f = ``limit_fraction``), then holds;
+a joint that would pass its position limit on the way stops sooner, on its own.
 ``hold_if_infeasible`` executes the plan when it is ok, and otherwise this braking
 trajectory, verified by the same rigorous ``verify`` as any plan: its ``safe`` flag says
 whether even braking keeps the collision bound and clearances.
@@ -45,14 +46,28 @@ class Fallback:
 
 @jax.jit
 def _braking(problem: PlanningProblem, fraction):
+    """(T, dof) braking trajectory and its stop time, s.
+
+    Every joint stops at the common time ``t_s`` unless that would carry it past its
+    position limit: such a joint stops on its own, in ``2 d_j / |qd_j|`` (d_j: its distance
+    to the limit ahead), decelerating harder than the others. Where even that would
+    exceed its acceleration limit, the joint stops at the limit (positions are clipped
+    to the limits, as a controller's limit stop does; ``verify`` then reports the
+    acceleration)."""
     q0, qd = problem.q_start, problem.qd_start
+    lim = problem.robot.q_limits
     a = fraction * problem.robot.a_limits
     t_s = jnp.max(jnp.abs(qd) / a)
+    ahead = jnp.maximum(jnp.where(qd > 0, lim[:, 1] - q0, q0 - lim[:, 0]), 0.0)  # (dof,) rad
+    speed = jnp.abs(qd)
+    moving = speed > 0
+    t_j = jnp.where(moving, jnp.minimum(t_s, 2 * ahead / jnp.where(moving, speed, 1.0)), 0.0)
     t = problem.times - problem.times[0]
-    tc = jnp.minimum(t, t_s)[:, None]
-    safe_ts = jnp.where(t_s > 0, t_s, 1.0)
-    q = q0 + qd * (tc - tc**2 / (2 * safe_ts))
-    return jnp.where(t_s > 0, q, jnp.broadcast_to(q0, q.shape)), t_s
+    tc = jnp.minimum(t[:, None], t_j[None])
+    safe = jnp.where(t_j > 0, t_j, 1.0)
+    q = jnp.where(t_j > 0, q0 + qd * (tc - tc**2 / (2 * safe)), q0)
+    q = jnp.clip(q, lim[:, 0], lim[:, 1])
+    return q, jnp.max(t_j)
 
 
 _verify = jax.jit(verify, static_argnames="config")  # the same compiled program as any jit of it
@@ -62,7 +77,8 @@ def brake(problem: PlanningProblem, config: PlannerConfig) -> Fallback:
     """Brake from ``problem.q_start`` at ``problem.qd_start`` to rest, then hold.
 
     Uniform deceleration within ``config.limit_fraction`` of the acceleration limits, all
-    joints stopping together, sampled at ``problem.times`` and checked by ``verify``.
+    joints stopping together (a joint that would pass its position limit stops sooner, on
+    its own; see ``_braking``), sampled at ``problem.times`` and checked by ``verify``.
 
     Called eagerly it runs two programs: the braking trajectory, and ``verify`` as
     ``jax.jit(verify)`` compiles it, so a caller that also verifies plans (the closed

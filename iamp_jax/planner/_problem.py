@@ -349,7 +349,8 @@ class PlanningProblem:
 
         q_start, q_goal = config(q_start, "q_start"), config(q_goal, "q_goal")
         for what, x in (("q_start", q_start), ("q_goal", q_goal)):
-            bad = np.flatnonzero((x < lim[:, 0] - 1e-6) | (x > lim[:, 1] + 1e-6))
+            # the tolerance of ``verify``'s limit check: a start state on a verified plan
+            bad = np.flatnonzero((x < lim[:, 0] - 1e-5) | (x > lim[:, 1] + 1e-5))
             if bad.size:
                 j = int(bad[0])
                 raise ValueError(
