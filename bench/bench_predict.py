@@ -182,6 +182,17 @@ def first_third(name: str, sigma_grid=(0.5, 1.0, 2.0)):
                 ivm_imports=len(clf.import_indices_))  # fmt: skip
 
 
+FRESH_SEEDS = (4, 5, 6, 7, 8)
+"""Seeds of ``synthetic_first_third`` that no design choice looked at before their figures
+were taken (4 and 5 on 2026-12-21, 6-8 on 2026-12-24); the design used seeds 1-3."""
+
+
+def _mean_row(rows, name):
+    keys = ("ivm_acc", "one_nn_dtw_acc", "ivm_minus_1nn")
+    return dict(data=name, folds=sum(r["folds"] for r in rows),
+                **{k: float(np.mean([r[k] for r in rows])) for k in keys})  # fmt: skip
+
+
 def synthetic_first_third(n_subjects: int = 20, n_folds: int = 5, seed: int = 1, series=True):
     """Action from the first third of a reach from its onset, one point, split by subject.
 
@@ -191,8 +202,8 @@ def synthetic_first_third(n_subjects: int = 20, n_folds: int = 5, seed: int = 1,
     hyperparameters by cross-validation across the training subjects only). The onset is
     the first frame whose true speed exceeds 5 cm/s. Beside the default IVM: the IVM
     with the series kernel alone (``now_grid=(0,)``, the kernel before 0.6; when
-    ``series``) and 1-NN DTW. The current-pose term was designed on seeds 1-3; seeds 4
-    and 5 were not looked at before the figures were taken.
+    ``series``) and 1-NN DTW. The current-pose term was designed on seeds 1-3; the
+    ``FRESH_SEEDS`` were not looked at before their figures were taken.
     """
     db = to_points(synthetic.table_task(seed=seed, arrangement="2x4", n_subjects=n_subjects,
                                         demos_per_subject=2))  # fmt: skip
@@ -308,7 +319,8 @@ def run(quick: bool = False, out: str | None = None):
         real.append(synthetic_first_third(10, n_folds=1))
     else:
         real += [synthetic_first_third(20, seed=1)]
-        real += [synthetic_first_third(20, seed=s, series=False) for s in (4, 5)]
+        fresh = [synthetic_first_third(20, seed=s, series=False) for s in FRESH_SEEDS]
+        real += fresh + [_mean_row(fresh, f"the same, mean over seeds {FRESH_SEEDS}")]
     return report(
         "predict_first_third", real, None if out is None else out.replace(".json", "_real.json")
     )

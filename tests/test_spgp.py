@@ -136,6 +136,11 @@ def test_group_loo_scale_equals_dense_conditioning(x64):
         z2[b] = (Ys[b] - mean) ** 2 / np.diag(cov)[:, None]
     np.testing.assert_allclose(m.var_scale_, np.maximum(1.0, z2.mean(0)), rtol=1e-4)
     assert m.var_scale_[0] == 1.0 and m.var_scale_[1] > 1.5  # the noisy channel widens
+    # one row at a time (groups=None): the same fit, leave-one-out from the diagonal
+    one = SPGP(kernel="se", n_pseudo=16, steps=60, variance_scale="group_loo").fit(X, Y)
+    Ci = np.linalg.inv(C)
+    loo = (Ci @ Ys) ** 2 / np.diag(Ci)[:, None]  # r_i^2 / v_i, r = (C^-1 y)_i / (C^-1)_ii
+    np.testing.assert_allclose(one.var_scale_, np.maximum(1.0, loo.mean(0)), rtol=1e-4)
 
 
 def test_group_loo_scale_calibrates_the_noisy_channel_on_new_data():

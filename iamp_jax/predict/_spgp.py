@@ -31,8 +31,10 @@ from leave-one-group-out predictions with the fitted hyperparameters and pseudo-
 FITC prior ``C = Q_ff + diag(nu)``, in closed form ``y_B - m_B = (C^-1)_BB^-1 (C^-1 y)_B``,
 ``cov_B = (C^-1)_BB^-1`` (Woodbury; no refit). Groups are what a new input will be new
 in (a subject, a recording; default: each row). kappa multiplies the latent and noise
-variance alike, the maximum-likelihood form of a per-channel amplitude; the floor of 1
-keeps the fitted variance as the narrowest.
+variance alike, as a per-channel amplitude of the whole covariance would (the mean is
+unchanged); it is that amplitude's cross-validated estimate (the leave-one-out estimate
+of Sundararajan & Keerthi, 2001, by group). The floor of 1 keeps the fitted variance as
+the narrowest.
 
 Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
 for all channels, or one per group of channels) and may be ragged (a list of series, or
@@ -160,14 +162,17 @@ def _group_loo_scale(nu, G, Kuf_nu, Ys, W, groups) -> np.ndarray:
     (``(K_uu + K_uf diag(1/nu) K_fu)^-1 K_uf diag(1/nu) y``), groups (N,).
     """
     alpha = Ys / nu[:, None] - Kuf_nu.T @ W  # C^-1 y (Woodbury), (N, P)
+    names, index, counts = np.unique(groups, return_inverse=True, return_counts=True)
+    if np.all(counts == 1):  # one row at a time: the diagonal of C^-1 is enough
+        d = 1.0 / nu - np.sum(G * G, 0)
+        return np.maximum(1.0, np.mean(alpha**2 / d[:, None], 0))
     z2 = np.zeros_like(Ys)
-    for g in np.unique(groups):
-        b = np.flatnonzero(groups == g)
-        P_bb = np.diag(1.0 / nu[b]) - G[:, b].T @ G[:, b]  # (C^-1)_BB
-        L = np.linalg.cholesky(0.5 * (P_bb + P_bb.T))
-        cov = np.linalg.inv(L).T @ np.linalg.inv(L)  # (C^-1)_BB^-1
+    for k in range(len(names)):
+        b = np.flatnonzero(index == k)
+        P_bb = np.diag(1.0 / nu[b]) - G[:, b].T @ G[:, b]  # (C^-1)_BB, positive definite
+        cov = np.linalg.pinv(0.5 * (P_bb + P_bb.T), hermitian=True)  # (C^-1)_BB^-1
         r = cov @ alpha[b]  # y_B - m_B
-        z2[b] = r**2 / np.diag(cov)[:, None]
+        z2[b] = r**2 / np.maximum(np.diag(cov), 1e-300)[:, None]
     return np.maximum(1.0, z2.mean(0))
 
 
