@@ -465,3 +465,31 @@ def test_gaps_fill_from_the_last_seen_frame_and_the_held_pose_places_the_spheres
     np.testing.assert_allclose(np.asarray(hs.means[0, 6]), centres, atol=1e-6)
     np.testing.assert_allclose(np.asarray(hs.covs), 0.03**2, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(hs.radii), radii, rtol=1e-6)
+
+
+def test_the_arm_does_not_yield_to_a_person_who_waits_for_it():
+    """A detour while moving brakes (yields) to let the person pass, but not when the
+    person waits for the robot: they will not pass (delta 0.99, seed 2, once yielded 23
+    times to such a person until the episode ran out of time)."""
+    from types import SimpleNamespace
+
+    from iamp_jax import planner, robot
+    from iamp_jax.sim._loop import _detour_rule, _Tally
+
+    cfg = sim.LoopConfig(slow_down=1.0)  # no slower alternative: solve is not called
+    rob = robot.iiwa14()
+    T = cfg.planner.n_waypoints
+    q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+    goal = q0 + np.array([0.8, 0.2, 0.0, 0.3, 0.0, -0.2, 0.0])
+    qd = 0.3 * (goal - q0)  # moving towards the goal
+    prob = planner.PlanningProblem.create(rob, q0, goal, n_waypoints=T, duration=2.0, qd_start=qd)
+    times = np.asarray(prob.times, np.float64)
+    s = np.linspace(0, 1, T)[:, None]
+    bump = np.sin(np.pi * s) * np.array([0.0, -0.5, 0.6, 0.0, 0.5, 0.0, 0.0])  # a swerve
+    res = SimpleNamespace(trajectory=jnp.asarray(q0 + s * (goal - q0) + bump, jnp.float32), ok=True)
+    move = (0.0, q0, qd, goal, None, 0, 0)
+    args = (cfg, None, move, (times, prob, res, None), float(times[-1]), False, _Tally())
+    *_, detour, yielded = _detour_rule(*args)
+    assert detour > cfg.detour_ratio and yielded is not None  # it yields to a passer-by
+    *_, detour, yielded = _detour_rule(*args, waiting=True)
+    assert detour > cfg.detour_ratio and yielded is None  # but not to a waiting person

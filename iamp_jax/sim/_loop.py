@@ -197,7 +197,10 @@ class LoopConfig:
     least ``J_FLOOR``). For a detour the loop tries the move ``slow_down`` times slower
     (the person may have passed by then) and keeps the smoother of the two ok plans; if
     the kept plan still detours and the robot is moving, it yields instead: brakes to rest
-    for one step, when braking is certified safe and smoother (a delay, like a wait). 0:
+    for one step, when braking is certified safe and smoother (a delay, like a wait), but
+    not to a person who waits for the robot (``task_aware``: nothing to take, at rest),
+    who will not pass: on delta 0.99, seed 2, the arm yielded 23 times to such a person,
+    who waited 113 s, and the episode ran out of time. 0:
     execute every ok plan as it comes. With both timing rules on 1x4 (seeds 0-2, one task
     policy, ``clear_m=0``), eq. 12 with prediction 5.47 / 7.15 / 10.57 -> 3.43 / 4.04 /
     2.16 and without 2.08 / 0.94 / 2.89 -> 0.91 / 0.70 / 1.13; the loop ran 1.5x instead
@@ -505,8 +508,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 if cfg.detour_ratio > 0 and bool(res.ok):
                     t0 = time.perf_counter()
                     (times, prob, res, warm), end, detour, yielded = _detour_rule(
-                        cfg, solve, move, (times, prob, res, warm), end, at_rest, tally
-                    )
+                        cfg, solve, move, (times, prob, res, warm), end, at_rest, tally,
+                        waiting=bool(hand and hand.get("waiting")),
+                    )  # fmt: skip
                     phase["end"] = end
                     p_ms += 1e3 * (time.perf_counter() - t0)
                 tally.plan_ms.append(p_ms)
@@ -644,11 +648,11 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     )  # fmt: skip
 
 
-def _detour_rule(cfg, solve, move, plan, end, at_rest, tally):
+def _detour_rule(cfg, solve, move, plan, end, at_rest, tally, waiting=False):
     """``LoopConfig.detour_ratio`` on an ok plan: measure it against the straight line;
     if it detours, plan the move ``slow_down`` times slower and keep the smoother ok
-    plan; if the kept one still detours and the robot is moving, brake instead when
-    braking is certified safe and smoother.
+    plan; if the kept one still detours, the robot is moving and the person is not
+    waiting for it, brake instead when braking is certified safe and smoother.
 
     Args:
       cfg: the ``LoopConfig``.
@@ -658,6 +662,8 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally):
       end: its arrival time, s.
       at_rest: whether the robot starts the move at rest.
       tally: counts the slowed moves.
+      waiting: the person waits for the robot (``human_obstacle``'s record): they will
+        not pass, so braking to let them would only delay.
 
     Returns:
       (plan, end, detour, yielded): the kept plan and its arrival time, its acceleration
@@ -679,7 +685,7 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally):
             plan, end, J, detour = (a_times, a_prob, a_res, a_warm), slow_end, J2, J2 / J0
             tally.slowed += 1
     yielded = None
-    if detour > cfg.detour_ratio and not at_rest:  # or let the person pass
+    if detour > cfg.detour_ratio and not at_rest and not waiting:  # or let the person pass
         times, prob = plan[0], plan[1]
         b = planner.brake(prob, pcfg)
         if bool(b.safe) and accel_integral(b.trajectory, times - t_s, qd1) < J:
