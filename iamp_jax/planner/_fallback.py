@@ -56,10 +56,9 @@ def _braking(problem: PlanningProblem, fraction):
     acceleration)."""
     q0, qd = problem.q_start, problem.qd_start
     lim = problem.robot.q_limits
-    a = fraction * problem.robot.a_limits
-    t_s = jnp.max(jnp.abs(qd) / a)
-    ahead = jnp.maximum(jnp.where(qd > 0, lim[:, 1] - q0, q0 - lim[:, 0]), 0.0)  # (dof,) rad
     speed = jnp.abs(qd)
+    t_s = jnp.max(speed / (fraction * problem.robot.a_limits))
+    ahead = jnp.maximum(jnp.where(qd > 0, lim[:, 1] - q0, q0 - lim[:, 0]), 0.0)  # (dof,) rad
     moving = speed > 0
     t_j = jnp.where(moving, jnp.minimum(t_s, 2 * ahead / jnp.where(moving, speed, 1.0)), 0.0)
     t = problem.times - problem.times[0]

@@ -88,7 +88,7 @@ from ._baselines import damped_velocity, fit_gains
 from ._coherence import TemporalCoherence
 from ._ivm import IVM, IVMParams, ivm_import_norms, ivm_predict_proba
 from ._prediction import SOURCES, HumanPrediction, _growth
-from ._spgp import SPGP, SPGPParams, spgp_predict, spgp_pseudo_sq
+from ._spgp import SPGP, SPGPParams, check_variance_scale, spgp_predict, spgp_pseudo_sq
 from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
@@ -157,10 +157,7 @@ class PredictorConfig:
     """Per-axis jitter sigma on body and hand joints, m, used when the data has no truth."""
 
     def __post_init__(self):
-        if self.spgp_variance not in ("none", "group_loo"):
-            raise ValueError(
-                f"spgp_variance must be 'none' or 'group_loo', got {self.spgp_variance!r}."
-            )
+        check_variance_scale(self.spgp_variance, "spgp_variance")
         if not 0 <= self.unseen_weight < 1:
             raise ValueError(f"unseen_weight must lie in [0, 1), got {self.unseen_weight}.")
         if not 0 < self.calibration_holdout < 1:

@@ -60,6 +60,15 @@ from ._series import as_padded, resample, scaling
 
 __all__ = ["SPGP", "SPGPParams", "spgp_predict", "spgp_pseudo_sq"]
 
+VARIANCE_SCALES = ("none", "group_loo")
+"""The choices of ``SPGP(variance_scale=)`` (and ``PredictorConfig.spgp_variance``)."""
+
+
+def check_variance_scale(value, name: str = "variance_scale") -> None:
+    """ValueError unless ``value`` is one of ``VARIANCE_SCALES``."""
+    if value not in VARIANCE_SCALES:
+        raise ValueError(f"{name} must be 'none' or 'group_loo', got {value!r}.")
+
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
@@ -264,10 +273,7 @@ class SPGP:
     ):
         if kernel not in ("gak", "se"):
             raise ValueError(f"kernel must be 'gak' or 'se', got {kernel!r}.")
-        if variance_scale not in ("none", "group_loo"):
-            raise ValueError(
-                f"variance_scale must be 'none' or 'group_loo', got {variance_scale!r}."
-            )
+        check_variance_scale(variance_scale)
         if learn_pseudo and kernel != "se":
             raise ValueError("learn_pseudo=True needs kernel='se'.")
         if standardize is True:
@@ -375,11 +381,12 @@ class SPGP:
                 if best is None or lml > best[2]:
                     best = (theta, Z, lml)
             theta, Z, lml = best
-            W, Q, loo = self._predictive(Xs, Ys, Z, theta, lz, lengths)
+            loo = self.variance_scale == "group_loo"
+            W, Q, parts = self._predictive(Xs, Ys, Z, theta, lz, lengths, loo=loo)
             scale = None
-            if self.variance_scale == "group_loo":
+            if loo:
                 scale = _group_loo_scale(
-                    *loo, Ys, W, np.arange(len(Xs)) if groups is None else groups
+                    *parts, Ys, W, np.arange(len(Xs)) if groups is None else groups
                 )
         f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
         self.var_scale_ = np.ones(Ys.shape[1]) if scale is None else scale
@@ -402,7 +409,9 @@ class SPGP:
         )
         return self
 
-    def _predictive(self, Xs, Ys, Z, theta, lz=None, lx=None):
+    def _predictive(self, Xs, Ys, Z, theta, lz=None, lx=None, loo=False):
+        """(W, Q, parts): the predictive matrices and, with ``loo``, the (nu, G, K_uf /
+        nu) that ``_group_loo_scale`` needs (else None)."""
         Kuu = _cov(Z, Z, theta["log_amp"], theta["log_width"], self.kernel, lz, lz)
         Kuf = _cov(Z, jnp.asarray(Xs), theta["log_amp"], theta["log_width"], self.kernel, lz, lx)
         M = Kuu.shape[0]
@@ -416,9 +425,11 @@ class SPGP:
         W = cho_solve((Ls, True), Kuf @ (jnp.asarray(Ys) / nu[:, None]))
         I = jnp.eye(M)
         Q = cho_solve((Luu, True), I) - cho_solve((Ls, True), I)
-        G = solve_triangular(Ls, Kuf / nu, lower=True)  # (M, N): C^-1 = diag(1/nu) - G^T G
-        loo = (np.asarray(nu), np.asarray(G), np.asarray(Kuf / nu))
-        return np.asarray(W), np.asarray(0.5 * (Q + Q.T)), loo
+        parts = None
+        if loo:
+            G = solve_triangular(Ls, Kuf / nu, lower=True)  # (M, N): C^-1 = diag(1/nu) - G^T G
+            parts = (np.asarray(nu), np.asarray(G), np.asarray(Kuf / nu))
+        return np.asarray(W), np.asarray(0.5 * (Q + Q.T)), parts
 
     def _check_fitted(self):
         if not hasattr(self, "params_"):
