@@ -88,8 +88,28 @@ def test_ik_reaches_reachable_targets():
     assert np.abs(got - F[:, :3, 3]).max() < 1e-3
     lo, hi = np.asarray(r.q_limits[:, 0]), np.asarray(r.q_limits[:, 1])
     assert np.all(np.asarray(res.q) >= lo - 1e-6) and np.all(np.asarray(res.q) <= hi + 1e-6)
-    pose = robot.ik(r, F[:4, :3, 3], F[:4, :3, :3])
+    # with orientations, 16 seeds leave one of these four unsolved (it used to be reported
+    # solved: the small-angle error vanishes at a half turn too)
+    pose = robot.ik(r, F[:4, :3, 3], F[:4, :3, :3], n_seeds=64)
     assert bool(jnp.all(pose.success)) and float(pose.rotation_error.max()) < 1e-2
+    got = np.asarray(jax.vmap(r.flange)(pose.q))[:, :3, :3]
+    angle = np.arccos(np.clip((np.einsum("nij,nij->n", got, F[:4, :3, :3]) - 1) / 2, -1, 1))
+    assert angle.max() < 1e-2
+
+
+def test_ik_does_not_report_a_half_turn_as_solved():
+    """A seed whose flange is a half turn about its axis from the target orientation is a
+    stationary point of the small-angle orientation error: the steps stall there, and
+    the result must say so."""
+    r = robot.iiwa14()
+    q = jnp.asarray([0.3, 0.6, -0.2, -1.2, 0.4, 0.9, 0.0], jnp.float32)
+    F = np.asarray(r.flange(q))
+    flip = F[:3, :3] @ np.diag([-1.0, -1.0, 1.0])  # a half turn about the flange's z
+    res = robot.ik(r, F[:3, 3], flip, q_init=q, n_seeds=1, iters=30)
+    assert not bool(res.success)
+    assert float(res.rotation_error) > 3.0  # rad: the true angle, about pi
+    ok = robot.ik(r, F[:3, 3], F[:3, :3], q_init=q, n_seeds=1)
+    assert bool(ok.success) and float(ok.rotation_error) < 1e-2
 
 
 def test_ik_flags_unreachable_targets():

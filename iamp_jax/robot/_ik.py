@@ -41,7 +41,13 @@ def _pose_error(robot, q, pos, rot, use_rot):
     return jnp.concatenate([e_p, jnp.where(use_rot, e_r, 0.0)])
 
 
-def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping, tol):
+def _angle(R, target):
+    """Rotation angle (rad) from ``target`` (3, 3) to R (3, 3) (not for gradients)."""
+    c = 0.5 * (jnp.trace(target.T @ R) - 1.0)
+    return jnp.arccos(jnp.clip(c, -1.0, 1.0))
+
+
+def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping, tol, tol_rot):
     lo, hi = robot.q_limits[:, 0], robot.q_limits[:, 1]
     lo_f, hi_f = jnp.maximum(lo, -2 * jnp.pi), jnp.minimum(hi, 2 * jnp.pi)
 
@@ -58,11 +64,14 @@ def _solve_one(robot: Robot, pos, rot, use_rot, seeds, iters, damping, tol):
     q, _ = jax.lax.scan(jax.vmap(step), seeds, None, length=iters)
     e = jax.vmap(err)(q)
     ep = jnp.linalg.norm(e[:, :3], axis=1)
-    er = jnp.linalg.norm(e[:, 3:], axis=1) * 2.0
-    # among seeds within the position tolerance prefer the one nearest seed 0 (q_init)
+    # the true angle to the target orientation: the small-angle error above vanishes at
+    # 180 degrees too, where the steps stall, so it must not judge success
+    er = jnp.where(use_rot, jax.vmap(lambda x: _angle(robot.flange(x)[:3, :3], rot))(q), 0.0)
+    # among seeds within the tolerances prefer the one nearest seed 0 (q_init)
     near = jnp.sum((q - seeds[0]) ** 2, axis=1)
-    score = jnp.where(ep <= tol, near, jnp.inf)
-    best = jnp.where(jnp.any(ep <= tol), jnp.argmin(score), jnp.argmin(ep + 0.1 * er))
+    good = (ep <= tol) & (er <= tol_rot)
+    score = jnp.where(good, near, jnp.inf)
+    best = jnp.where(jnp.any(good), jnp.argmin(score), jnp.argmin(ep + 0.1 * er))
     return q[best], ep[best], er[best]
 
 
@@ -123,14 +132,16 @@ def ik(
     if q0.shape != (robot.dof,):
         raise ValueError(f"q_init must have shape ({robot.dof},), got {q0.shape}.")
     seeds = (lo_f + u * (hi_f - lo_f)).at[0].set(jnp.clip(q0, lo, hi))
-    q, ep, er = _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping, tol_position)
+    q, ep, er = _ik_batch(
+        robot, pos, rot, use_rot, seeds, iters, damping, tol_position, tol_rotation
+    )
     ok = (ep <= tol_position) & ((er <= tol_rotation) | (not use_rot))
     res = IKResult(q, ep, jnp.where(use_rot, er, 0.0), ok)
     return jax.tree_util.tree_map(lambda x: x[0], res) if single else res
 
 
 @functools.partial(jax.jit, static_argnames=("use_rot", "iters"))
-def _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping, tol):
-    return jax.vmap(lambda p, R: _solve_one(robot, p, R, use_rot, seeds, iters, damping, tol))(
-        pos, rot
-    )
+def _ik_batch(robot, pos, rot, use_rot, seeds, iters, damping, tol, tol_rot):
+    return jax.vmap(
+        lambda p, R: _solve_one(robot, p, R, use_rot, seeds, iters, damping, tol, tol_rot)
+    )(pos, rot)
