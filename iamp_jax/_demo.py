@@ -8,7 +8,8 @@
 5. Print the Table I row beside the paper's, and write to ``--out DIR``: ``results.json``,
    ``prediction.png`` (the moving hand 1 s ahead, predicted mean +- 2 sd vs truth),
    ``bound.png`` (the plan's collision bound per step vs 1 - delta), ``accelerations.png``
-   (joint accelerations with and without prediction) and ``episode.gif`` (MuJoCo
+   (joint accelerations with and without prediction, ``metrics.acceleration_profile``: the
+   accelerations eq. 12 averages) and ``episode.gif`` (MuJoCo
    offscreen; skipped with the reason where no GL backend exists).
 """
 
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from . import sim
+from . import metrics, sim
 from .human import synthetic
 from .predict import IntentionPredictor
 
@@ -98,9 +99,8 @@ def _plots(out: Path, ep_pred, ep_nopred, delta: float, fps: float) -> list[str]
     written.append("bound.png")
     fig, ax = plt.subplots(figsize=(7, 3))
     for ep, name in ((ep_pred, "with prediction"), (ep_nopred, "current pose only")):
-        dt = ep.times[1] - ep.times[0]
-        qdd = np.diff(ep.q, 2, axis=0) / dt**2
-        ax.plot(ep.times[1:-1], np.linalg.norm(qdd, axis=1), label=name, lw=0.8)
+        acc = metrics.acceleration_profile(ep.q, ep.times)
+        ax.plot(acc.times, np.linalg.norm(acc.qdd, axis=1), label=name, lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|joint acceleration| (rad/s^2)")
     ax.legend(fontsize=7)
@@ -173,17 +173,18 @@ def run_demo(
     choose = sim.policy_chooser(table)
     runs = {arm: [] for arm in cfg.arms}
     episodes = {}
-    for s in range(cfg.seeds):
-        subject = synthetic.draw_subject(ws.task, seed=10_000 + seed + s)
+    seeds = [seed + s for s in range(cfg.seeds)]  # seed k: the person 10_000 + k, the loop k
+    for k in seeds:  # one policy for every arm: the demo does not update the Q table
+        subject = synthetic.draw_subject(ws.task, seed=10_000 + k)
         for arm in runs:  # with prediction, the current pose only, and ignoring the person
             loop = sim.arm_loop(dataclasses.replace(cfg.loop, delta=sc.delta), arm)
             ep = sim.run_episode(ws, pred, order, subject=subject, scene=scene, choose=choose,
-                                 config=loop, seed=seed + s)  # fmt: skip
+                                 config=loop, seed=k)  # fmt: skip
             runs[arm].append(ep.metrics)
             episodes.setdefault(arm, ep)
-        stages.update(1 if s == cfg.seeds - 1 else 0)
+        stages.update(1 if k == seeds[-1] else 0)
     stages.update(1 - (cfg.seeds > 0))
-    row = sim.table_row(sc, runs, seeds=cfg.seeds, train_s=train_s)
+    row = sim.table_row(sc, runs, seeds=seeds, train_s=train_s)
     files = _plots(out, episodes["pred"], episodes["nopred"], sc.delta, ws.task.fps)
     stages.update()
     video = _video(out, ws, episodes["pred"])
@@ -193,7 +194,7 @@ def run_demo(
     stages.close()
     results = dict(
         scenario=row, train_s=train_s, policy_s=policy_s, fit_report=pred.fit_report_
-        if model is None else None, episodes=runs, files=files, video=video,
+        if model is None else None, episodes=row["episodes"], files=files, video=video,
     )  # fmt: skip
     (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
     print("\niamp-jax closed loop, Table I row 1x4 (ours: mean over seeds; paper beside)")

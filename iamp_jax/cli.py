@@ -1,8 +1,9 @@
 """Command-line interface.
 
 - ``iamp demo [--quick] [--out DIR] [--model MODEL]``: the main job (``_demo``).
-- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--position] [--no-blind] [--json FILE]``:
-  the paper's tables, ours beside theirs.
+- ``iamp reproduce table1|table2 [--quick] [--seeds N] [--first-seed K] [--position]
+  [--no-blind] [--json FILE]``: the paper's tables, ours beside theirs, on seeds K, K + 1,
+  ... (default 0: new people and sensor noise on another block).
 - ``iamp train DATA... --out MODEL [--skeleton POINT_1] [--subjects folder] [--test DATA...]``:
   train a predictor from demonstration files (``human.load_database``) and score it on
   held-out ones beside the baselines (``_train``).
@@ -54,6 +55,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("table", choices=["table1", "table2"])
     r.add_argument("--quick", action="store_true", help="one seed, small sizes")
     r.add_argument("--seeds", type=int, help="episodes per row and arm")
+    r.add_argument(
+        "--first-seed", type=int, default=None, metavar="K",
+        help="run seeds K, K+1, ... (each a new person, sensor noise and loop seed; default 0)",
+    )  # fmt: skip
     r.add_argument("--rows", nargs="*", help="only these rows (scenario names)")
     r.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     r.add_argument(
@@ -169,6 +174,12 @@ def _reproduce(args) -> int:
         cfg = dataclasses.replace(cfg, execution="position")
     if args.no_blind:
         cfg = dataclasses.replace(cfg, blind=False)
+    if args.first_seed is not None:
+        try:
+            cfg = dataclasses.replace(cfg, first_seed=args.first_seed)
+        except ValueError as e:
+            print(f"--first-seed: {e}", file=sys.stderr)
+            return 2
     out = sim.reproduce(rows, cfg)
     print(sim.format_table(out))
     if args.json:

@@ -5,6 +5,9 @@ from ._loop import Episode as Episode
 from ._loop import LoopConfig as LoopConfig
 from ._loop import run_episode as run_episode
 from ._loop import warm_up as warm_up
+from ._metrics import TOP_FRACTION as TOP_FRACTION
+from ._metrics import EpisodeMetrics as EpisodeMetrics
+from ._metrics import PairedRatio as PairedRatio
 from ._person import BEHAVIOURS as BEHAVIOURS
 from ._person import KinectSensor as KinectSensor
 from ._person import SimulatedPerson as SimulatedPerson
@@ -13,9 +16,12 @@ from ._render import SceneRenderer as SceneRenderer
 from ._render import check_offscreen as check_offscreen
 from ._render import offscreen_backend as offscreen_backend
 from ._render import write_gif as write_gif
+from ._reproduce import PAIRED as PAIRED
+from ._reproduce import PAIRS as PAIRS
 from ._reproduce import ReproduceConfig as ReproduceConfig
 from ._reproduce import arm_loop as arm_loop
 from ._reproduce import format_table as format_table
+from ._reproduce import paired_ratios as paired_ratios
 from ._reproduce import policy_chooser as policy_chooser
 from ._reproduce import reproduce as reproduce
 from ._reproduce import run_scenario as run_scenario
@@ -49,6 +55,9 @@ __all__: list[str] = [
     "BEHAVIOURS",
     "LoopConfig",
     "Episode",
+    "EpisodeMetrics",
+    "PairedRatio",
+    "TOP_FRACTION",
     "run_episode",
     "warm_up",
     "Track",
@@ -67,6 +76,9 @@ __all__: list[str] = [
     "policy_chooser",
     "summarize",
     "table_row",
+    "paired_ratios",
+    "PAIRED",
+    "PAIRS",
     "Scene",
     "Table",
     "Contacts",

@@ -6,11 +6,16 @@ Per row (``Scenario``):
    order (``train_predictor``; subjects drawn from ``train_seed``);
 2. the task policy is learned by Q-learning against the task-level simulator
    (``train_policy``; R_prep from the demonstrations' next-action frequencies, eq. 5);
-3. each seed draws a person the predictor never saw (``synthetic.draw_subject`` with
-   seed ``10_000 + seed``) and runs the closed loop twice, with prediction and with the
-   current pose only, on the same person, sensor noise and policy; the measured delay of
-   every fetch updates the Q table between seeds (paper IV.B: "the delay reward is
-   measured during runtime").
+3. each seed (``first_seed``, ``first_seed + 1``, ...) draws a person the predictor never
+   saw (``synthetic.draw_subject`` with seed ``10_000 + seed``) and runs every arm (with
+   prediction, the current pose only and, with ``blind``, a robot that ignores the
+   person) on the same person, sensor noise and policy: a snapshot of the Q table taken
+   before the seed's first arm. Only then does the measured delay of every fetch of the
+   prediction arm update the table, for the next seed (paper IV.B: "the delay reward is
+   measured during runtime");
+4. each row holds the mean and std over seeds of every scalar of ``EpisodeMetrics``, the
+   episodes themselves, and paired per-seed ratios of the arms (``PAIRED``, ``PAIRS``)
+   with the bootstrap 95 % CI of their median.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from .. import task as tasks
 from ..human import synthetic
 from ..predict import IntentionPredictor, PredictorConfig
 from ._loop import LoopConfig, run_episode
+from ._metrics import EpisodeMetrics, PairedRatio
 from ._scenarios import Scenario
 from ._workspace import build_scene, workspace
 
@@ -39,21 +45,20 @@ __all__ = [
     "policy_chooser",
     "summarize",
     "table_row",
+    "paired_ratios",
     "arm_loop",
+    "PAIRED",
+    "PAIRS",
 ]
 
 ARMS = ("pred", "nopred", "blind")
 """The arms of a reproduced row: with prediction, the current pose only, no one."""
 
-_METRICS = (
-    "smoothness", "mhd_cm", "mhd_cv_cm", "mhd_hold_cm", "mhd_windows", "mhd_frames_cm",
-    "mhd_frames_cv_cm", "mhd_frames_hold_cm", "mhd_frames_windows", "predict_ms_p50",
-    "predict_ms_p99",
-    "plan_ms_p50", "plan_ms_p99", "completion_s", "delay_s", "human_wait_s", "contacts",
-    "contact_s", "contact_step_fraction", "min_distance_m", "ok_fraction", "unsafe_brakes",
-    "escapes", "slowed", "yields", "compiles", "realtime_factor", "tracking_error_rad",
-    "finished",
-)  # fmt: skip
+PAIRED = ("smoothness", "accel_integral", "completion_s")
+"""The ``EpisodeMetrics`` fields every row compares seed by seed (``paired_ratios``)."""
+PAIRS = (("nopred", "pred"), ("pred", "blind"))
+"""The ratios of arms every row holds per seed: without prediction over with it, and with
+prediction over the robot that ignores the person."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,11 @@ class ReproduceConfig:
     """Sizes of a reproduction run (``quick()`` for CI and smoke tests)."""
 
     seeds: int = 3
+    """Seeds per row and arm."""
+    first_seed: int = 0
+    """The first seed: a row runs ``first_seed``, ``first_seed + 1``, ... (each its own
+    person, sensor noise and loop seed), so a block no design choice looked at can be
+    run."""
     train_subjects: int = 5
     train_demos: int = 3
     train_seed: int = 0
@@ -81,11 +91,25 @@ class ReproduceConfig:
     actuators (``Scene.build(mode=...)``)."""
 
     @property
+    def seed_list(self) -> tuple[int, ...]:
+        """The seeds every row runs, ``first_seed`` on."""
+        return tuple(range(self.first_seed, self.first_seed + self.seeds))
+
+    @property
     def arms(self) -> tuple[str, ...]:
         """The arms every seed runs: "pred", "nopred" and, with ``blind``, "blind"."""
         return ARMS if self.blind else ARMS[:2]
 
     def __post_init__(self):
+        if (
+            isinstance(self.first_seed, bool)
+            or not isinstance(self.first_seed, (int, np.integer))
+            or self.first_seed < 0
+        ):
+            raise ValueError(
+                f"first_seed must be an int >= 0 (the first seed of the block), got "
+                f"{self.first_seed!r}."
+            )
         if self.execution not in ("kinematic", "position"):
             raise ValueError(
                 f"execution must be 'kinematic' or 'position', got {self.execution!r}."
@@ -188,10 +212,38 @@ def policy_chooser(table):
     return choose
 
 
+def _run_seeds(seeds, arms, table, run_arm, learn) -> dict:
+    """Every arm of every seed under the same task policy.
+
+    Per seed, the arms run ``policy_chooser`` of a copy of ``table`` taken before the
+    seed's first arm; then ``learn(table, episode)`` updates the table with the
+    prediction arm's episode, for the next seed.
+
+    Args:
+      seeds: the seeds, in order.
+      arms: the arms every seed runs (``ARMS``, "pred" among them).
+      table: the learning ``task.QTable`` (updated in place).
+      run_arm: ``run_arm(arm, seed, choose) -> Episode``.
+      learn: ``learn(table, episode)``.
+
+    Returns:
+      ``{arm: [EpisodeMetrics per seed]}``.
+    """
+    out: dict = {arm: [] for arm in arms}
+    for seed in seeds:
+        choose = policy_chooser(table.copy())  # the seed's policy, whatever learns next
+        episodes = {arm: run_arm(arm, seed, choose) for arm in arms}
+        learn(table, episodes["pred"])  # the delays of the prediction arm train the policy
+        for arm, ep in episodes.items():
+            out[arm].append(ep.metrics)
+    return out
+
+
 def run_scenario(
     sc: Scenario, config: ReproduceConfig | None = None, progress=None, trained=None
 ) -> dict:
-    """Train and run one row; returns per-arm lists of episode metrics and timings.
+    """Train and run one row; returns per-arm lists of ``EpisodeMetrics`` (one per seed of
+    ``config.seed_list``, in its order) and timings.
 
     ``trained``: ``(predictor, database, train_s)`` from an earlier row of the same
     arrangement and order (``train_predictor`` does not depend on delta, robot or
@@ -207,32 +259,34 @@ def run_scenario(
     scene = build_scene(ws, mode=config.execution) if config.contacts else None
     loop = dataclasses.replace(config.loop, delta=sc.delta)
     order = sc.task_order
-    arms: dict = {arm: [] for arm in config.arms}
-    for seed in range(config.seeds):
+
+    def run_arm(arm, seed, choose):
         subject = synthetic.draw_subject(ws.task, seed=10_000 + seed, name=f"sim{seed}")
-        for arm in arms:
-            ep = run_episode(
-                ws, pred, order, subject=subject, scene=scene, choose=policy_chooser(table),
-                behaviour=sc.behaviour, config=arm_loop(loop, arm), seed=seed,
-            )  # fmt: skip
-            arms[arm].append(ep.metrics)
-            if arm == "pred":  # the delays of the prediction arm train the policy
-                for f in ep.fetches:
-                    if "after" not in f:
-                        continue
-                    r = tasks.task_reward(model, f["state"], f["action"], f["delay"], next_proba)
-                    table.update(f["state"], f["action"], r, f["after"])
-            if progress is not None:
-                progress.update()
-    return dict(scenario=sc, arms=arms, train_s=train_s, fit_report=pred.fit_report_,
-                trained=trained)  # fmt: skip
+        ep = run_episode(
+            ws, pred, order, subject=subject, scene=scene, choose=choose,
+            behaviour=sc.behaviour, config=arm_loop(loop, arm), seed=seed,
+        )  # fmt: skip
+        if progress is not None:
+            progress.update()
+        return ep
+
+    def learn(q_table, ep):
+        for f in ep.fetches:
+            if "after" in f:
+                r = tasks.task_reward(model, f["state"], f["action"], f["delay"], next_proba)
+                q_table.update(f["state"], f["action"], r, f["after"])
+
+    arms = _run_seeds(config.seed_list, config.arms, table, run_arm, learn)
+    return dict(scenario=sc, arms=arms, seeds=list(config.seed_list), train_s=train_s,
+                fit_report=pred.fit_report_, trained=trained)  # fmt: skip
 
 
-def summarize(runs: list[dict]) -> dict:
-    """Mean and std over episodes of every scalar metric (non-finite values left out)."""
+def summarize(runs: list[EpisodeMetrics]) -> dict:
+    """Mean and std over episodes of every scalar of ``EpisodeMetrics`` (non-finite values
+    left out; NaN where none is finite)."""
     out = {}
-    for k in _METRICS:
-        vals = np.array([float(r[k]) for r in runs], np.float64)
+    for k in EpisodeMetrics.scalars():
+        vals = np.array([float(getattr(r, k)) for r in runs], np.float64)
         finite = vals[np.isfinite(vals)]
         out[k] = dict(
             mean=float(finite.mean()) if finite.size else float("nan"),
@@ -241,20 +295,67 @@ def summarize(runs: list[dict]) -> dict:
     return out
 
 
-def table_row(sc: Scenario, arms: dict, **extra) -> dict:
-    """One JSON-ready table row: the scenario, the paper's figures and ``summarize`` of
-    each arm's episodes (``arms = {"pred": [...], "nopred": [...]}``, and ``"blind"``
-    where it ran)."""
+def paired_ratios(arms: dict) -> dict:
+    """Per ``PAIRED`` figure and ``PAIRS`` ratio of two arms that ran, the ratio seed by
+    seed with its median and bootstrap 95 % CI (``PairedRatio``, as JSON):
+    ``out["smoothness"]["nopred/pred"] = {"per_seed": [...], "median": x, "ci95": [lo, hi]}``.
+
+    With one seed the CI is ``[x, x]``; where no seed's ratio is defined (a NaN figure or
+    a zero denominator), the median and CI are NaN.
+
+    Args:
+      arms: ``{arm: [EpisodeMetrics per seed]}``, every arm over the same seeds in the
+        same order.
+    """
+    lengths = {arm: len(runs) for arm, runs in arms.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(
+            f"the arms ran different numbers of seeds {lengths}; pair the episodes of the "
+            "same seeds (run_scenario runs every arm of each seed)."
+        )
+    out: dict = {}
+    for name in PAIRED:
+        out[name] = {}
+        for num, den in PAIRS:
+            if num in arms and den in arms:
+                fig = [[getattr(m, name) for m in arms[a]] for a in (num, den)]
+                out[name][f"{num}/{den}"] = PairedRatio.of(*fig).to_json()
+    return out
+
+
+def table_row(sc: Scenario, arms: dict, *, seeds, **extra) -> dict:
+    """One JSON-ready table row: the scenario, the paper's figures, ``summarize`` of each
+    arm's episodes (``arms = {"pred": [...], "nopred": [...]}``, and ``"blind"`` where it
+    ran, ``EpisodeMetrics`` per seed), the ``paired_ratios`` of the arms, the seeds and
+    the episodes themselves (``episodes[arm]``: ``EpisodeMetrics.to_json`` per seed).
+
+    Args:
+      sc: the row's scenario.
+      arms: ``{arm: [EpisodeMetrics]}``, one per seed of ``seeds``, in its order.
+      seeds: the seeds the episodes ran.
+      extra: more JSON-ready entries (e.g. ``train_s``).
+    """
+    seeds = [int(x) for x in seeds]
+    for arm, runs in arms.items():
+        if len(runs) != len(seeds):
+            raise ValueError(
+                f"arm {arm!r} holds {len(runs)} episodes for {len(seeds)} seeds; give one "
+                "episode per seed, in the order of seeds."
+            )
     return dict(
         name=sc.name, group=sc.group, arrangement=sc.arrangement, order=sc.order,
         delta=sc.delta, robot=sc.robot, behaviour=sc.behaviour, paper=sc.paper,
-        **{arm: summarize(runs) for arm, runs in arms.items()}, **extra,
+        **{arm: summarize(runs) for arm, runs in arms.items()},
+        paired=paired_ratios(arms), seeds=seeds,
+        episodes={arm: [m.to_json() for m in runs] for arm, runs in arms.items()},
+        **extra,
     )  # fmt: skip
 
 
 def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool = True) -> list:
-    """Run every scenario; returns one JSON-ready dict per row (mean and std over seeds
-    of every metric, with and without prediction, and the paper's figures).
+    """Run every scenario; returns one JSON-ready dict per row (``table_row``: mean and std
+    over seeds of every metric of every arm, the paired per-seed ratios with their CIs,
+    the seeds and the paper's figures).
 
     Rows of the same arrangement and order (Table I's three confidence levels, Table
     II's two rows) share one trained predictor; each row learns its own task policy.
@@ -270,7 +371,7 @@ def reproduce(scenarios, config: ReproduceConfig | None = None, progress: bool =
         key = (sc.arrangement, str(sc.task_order))
         res = run_scenario(sc, config, progress=bar, trained=trained.get(key))
         trained[key] = res["trained"]
-        rows.append(table_row(sc, res["arms"], seeds=config.seeds, train_s=res["train_s"]))
+        rows.append(table_row(sc, res["arms"], seeds=res["seeds"], train_s=res["train_s"]))
     bar.close()
     return rows
 
@@ -279,14 +380,34 @@ def _fmt(x, spec=".2f"):
     return "-" if x is None or not np.isfinite(x) else format(x, spec)
 
 
+def _fmt_ci(r, *path):
+    """``median [lo, hi]`` of ``r["paired"][path...]``; "-" where the row lacks it."""
+    d = r.get("paired", {})
+    for key in path:
+        d = d.get(key, {})
+    med, ci = d.get("median"), d.get("ci95") or (None, None)
+    if med is None or not np.isfinite(med):
+        return "-"
+    return f"{med:.2f} [{_fmt(ci[0])}, {_fmt(ci[1])}]"
+
+
 def format_table(rows: list) -> str:
-    """Our figures beside the paper's, one line per row (means over seeds). Where the
-    rows hold the straight-line baseline (``"blind"``), its smoothness and contacts
-    follow ("none": the robot that ignores the person). "MHD cm" is scored at the
-    replanning steps, "frames" at every second sensed frame (``mhd_frames_cm``)."""
+    """Our figures beside the paper's: two blocks of one line per row.
+
+    The first holds means over seeds. Where the rows hold the straight-line baseline
+    (``"blind"``), its smoothness and contacts follow ("none": the robot that ignores the
+    person). "MHD cm" is scored at the replanning steps, "frames" at every second sensed
+    frame (``mhd_frames_cm``).
+
+    The second holds the paired per-seed ratios (``paired_ratios``), each as its median
+    over seeds and the bootstrap 95 % CI of the median: eq. 12 without prediction over
+    with it (beside the paper's ratio of its means) and with prediction over none, and
+    completion time without prediction over with it; then the mean share of the
+    acceleration integral held by the top 1 % of the samples (``top1_share``) per arm.
+    Rows from before the paired figures print dashes there."""
     blind = all("blind" in r for r in rows) and bool(rows)
     head = (
-        f"{'scenario':<14}{'order':<28}{'delta':>6} | {'pred ms':>8}{'paper':>7} | "
+        f"{'scenario':<14}{'delta':>6} | {'pred ms':>8}{'paper':>7} | "
         f"{'MHD cm':>7}{'frames':>7}{'CV':>6}{'paper':>7} | {'smooth NoPred':>13}{'Pred':>7}"
         f"{'paper':>13}{'none' if blind else '':>{7 if blind else 0}} | "
         f"{'contacts P/N/none' if blind else 'contacts P/N':>17} | {'done s':>7}{'delay':>6}"
@@ -299,7 +420,7 @@ def format_table(rows: list) -> str:
         none = f"{_fmt(r['blind']['smoothness']['mean']):>7}" if blind else ""
         frames = p.get("mhd_frames_cm", {}).get("mean")  # absent from older JSON
         lines.append(
-            f"{r['name']:<14}{r['order']:<28}{r['delta']:>6.2f} | "
+            f"{r['name']:<14}{r['delta']:>6.2f} | "
             f"{_fmt(p['predict_ms_p50']['mean']):>8}{_fmt(pp.get('predict_ms'), '.1f'):>7} | "
             f"{_fmt(p['mhd_cm']['mean'], '.1f'):>7}{_fmt(frames, '.1f'):>7}"
             f"{_fmt(p['mhd_cv_cm']['mean'], '.1f'):>6}"
@@ -308,5 +429,24 @@ def format_table(rows: list) -> str:
             f"{_fmt(pp.get('smooth_nopred')) + ' / ' + _fmt(pp.get('smooth_pred')):>13}{none} | "
             f"{contacts:>17}"
             f" | {_fmt(p['completion_s']['mean'], '.1f'):>7}{_fmt(p['delay_s']['mean'], '.1f'):>6}"
+        )
+    head2 = (
+        f"{'scenario':<14}{'order':<28}{'seeds':>5} | {'eq.12 NoPred/Pred [CI]':>22}"
+        f"{'paper':>7} | {'Pred/none [CI]':>22} | {'done NoPred/Pred [CI]':>22} | "
+        f"{'top 1 % P/N/none' if blind else 'top 1 % P/N':>18}"
+    )
+    lines += ["", "paired per seed: median [bootstrap 95 % CI]", head2, "-" * len(head2)]
+    for r in rows:
+        pp = r["paper"]
+        paper = (pp.get("smooth_nopred") or np.nan) / (pp.get("smooth_pred") or np.nan)
+        arms = ("pred", "nopred", "blind") if blind else ("pred", "nopred")
+        top = " / ".join(_fmt(r[a].get("top1_share", {}).get("mean")) for a in arms)
+        seeds = r.get("seeds")
+        n_seeds = len(seeds) if isinstance(seeds, list) else seeds
+        lines.append(
+            f"{r['name']:<14}{r['order']:<28}{_fmt(n_seeds, 'd'):>5} | "
+            f"{_fmt_ci(r, 'smoothness', 'nopred/pred'):>22}{_fmt(paper):>7} | "
+            f"{_fmt_ci(r, 'smoothness', 'pred/blind'):>22} | "
+            f"{_fmt_ci(r, 'completion_s', 'nopred/pred'):>22} | {top:>18}"
         )
     return "\n".join(lines)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import metrics
 from ._track import Track
 from ._workspace import Workspace
 
@@ -25,21 +26,19 @@ few cm over a second has less, and any correction would look like a detour)."""
 
 
 def accel_integral(q, times, qd0) -> float:
-    """``int sum_j qdd_j^2 dt`` (eq. 12 times the duration) of waypoints q (T, dof) at
-    times (T,) by non-uniform second differences, with the junction to the motion that
-    arrives at ``q[0]`` at velocity ``qd0`` (dof,)."""
-    q, times = np.asarray(q, np.float64), np.asarray(times, np.float64)
-    h0 = times[1] - times[0]
-    q = np.concatenate([(q[0] - h0 * np.asarray(qd0, np.float64))[None], q])
-    h = np.diff(np.concatenate([[times[0] - h0], times]))
-    v = np.diff(q, axis=0) / h[:, None]
-    a = 2 * np.diff(v, axis=0) / (h[1:] + h[:-1])[:, None]
-    return float(np.sum(np.sum(a * a, 1) * 0.5 * (h[1:] + h[:-1])))
+    """``metrics.acceleration_integral`` (eq. 12 times the duration, rad^2/s^3) of waypoints
+    q (T, dof) at times (T,), with the junction to the motion that arrives at ``q[0]`` at
+    velocity ``qd0`` (dof,). A trajectory with NaN or inf in it (a diverged plan) measures
+    NaN, so that every comparison with it is False."""
+    if not np.all(np.isfinite(np.asarray(q))):
+        return float("nan")
+    return metrics.acceleration_integral(q, times, qd0)
 
 
 def retimed(times, q, k):
-    """``t -> (len(t), dof)``: the piecewise-linear path q (T, dof) at times (T,), run k
-    times slower from ``times[0]`` (a ``Track`` of it, read at the slowed clock)."""
+    """``t -> (len(t), dof)``: the path through waypoints q (T, dof) at times (T,), run k
+    times slower from ``times[0]`` (a ``Track`` of it from rest, the spline through every
+    waypoint, read at the slowed clock: a warm start, not an executed motion)."""
     path = Track(q[0], times[0])
     path.commit(times, q)
     return lambda t: path(times[0] + (np.asarray(t) - times[0]) / k)
