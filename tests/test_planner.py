@@ -333,7 +333,7 @@ def _numpy_basis(times):
     t = np.asarray(times, np.float64)
     T = len(t)
     dt = np.diff(t)
-    dtb = np.concatenate([dt[:1], dt, dt[-1:]])
+    dtb = np.concatenate([[0.0], dt, [0.0]])  # the ends: the parabola's 2 dv / h
     V = np.zeros((T + 1, T))  # velocities with a zero start velocity and a stop at the goal
     for i in range(T - 1):
         V[i + 1, i + 1], V[i + 1, i] = 1 / dt[i], -1 / dt[i]
@@ -521,3 +521,83 @@ def test_early_stopping_returns_a_verified_plan_in_fewer_iterations(problem, res
         PlannerConfig(stop_tol=-1.0)
     with pytest.raises(ValueError, match="check_first_block"):
         PlannerConfig(check_first_block=1)
+
+
+# ---- verify as executed (a polynomial per interval) -------------------------------------
+
+
+def _linear_pieces(q, times):
+    """(T - 1, 2, dof) the linear interpolation of q as an ``ExecutedMotion``'s pieces."""
+    q, times = np.asarray(q, np.float64), np.asarray(times, np.float64)
+    c = np.stack([q[:-1], np.diff(q, axis=0) / np.diff(times)[:, None]], 1)
+    return iamp.planner.ExecutedMotion(jnp.asarray(c, jnp.float32))
+
+
+def test_bernstein_ranges_bound_dense_sampling_tightly():
+    from iamp_jax.planner._verify import _poly_ranges
+
+    rng = np.random.default_rng(3)
+    times = np.cumsum(np.concatenate([[0.0], rng.uniform(0.05, 0.4, 7)]))
+    c = rng.normal(0, 1, (7, 6, 3)) / (np.arange(6) + 1.0)[None, :, None] ** 2
+    n = 4
+    for order in range(3):
+        lo, hi, start, end = (
+            np.asarray(x)
+            for x in _poly_ranges(jnp.asarray(c, jnp.float32), jnp.asarray(times), n, order)
+        )
+        for i in range(7):
+            h = times[i + 1] - times[i]
+            for k in range(n):
+                s = np.linspace(k * h / n, (k + 1) * h / n, 101)
+                d = np.polynomial.polynomial.polyder(c[i], order) if order else c[i]
+                vals = np.polynomial.polynomial.polyval(s, d)  # (3, 101)
+                assert np.all(lo[i, k] <= vals.min(1) + 1e-5)
+                assert np.all(hi[i, k] >= vals.max(1) - 1e-5)
+                # the hull is tight on a short sub-interval
+                assert np.all(hi[i, k] - vals.max(1) <= 0.05 * (np.ptp(vals, 1) + 1e-3) + 1e-4)
+            np.testing.assert_allclose(start[i], d[0] if order else c[i, 0], atol=1e-5)
+            full = np.polynomial.polynomial.polyval(h, d)
+            np.testing.assert_allclose(end[i], full, rtol=1e-4, atol=1e-5)
+
+
+def test_executed_linear_pieces_check_the_same_spheres_as_verify(problem, result):
+    """The executed check is the waypoint check's machinery: linear pieces give the same
+    check points, clearances and bound; only the limits differ (their velocity jumps)."""
+    traj = result.trajectory
+    lin = _linear_pieces(traj, problem.times)
+    a, b = verify(traj, problem, CFG), verify(traj, problem, CFG, executed=lin)
+    for f in ("clearance", "self_clearance", "max_bound"):
+        np.testing.assert_allclose(float(getattr(a, f)), float(getattr(b, f)), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(a.bound_checks), np.asarray(b.bound_checks), atol=1e-5)
+    assert bool(a.limits_ok) and not bool(b.limits_ok)  # piecewise-linear is not C^1
+
+
+def test_executed_check_jit_equals_eager_and_compiles_once(problem, result):
+    from iamp_jax.sim._track import quintic_spline
+
+    times = np.asarray(problem.times, np.float64)
+    q = np.asarray(result.trajectory, np.float64)
+    motion = quintic_spline(times, q, np.zeros(7), np.zeros(7)).motion()
+    jitted = jax.jit(_verify, static_argnames="config")
+    a = jitted(result.trajectory, problem, CFG, executed=motion)
+    b = _verify(result.trajectory, problem, CFG, executed=motion)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+    size = jitted._cache_size()
+    rng = np.random.default_rng(4)
+    q2 = q + rng.normal(0, 0.01, q.shape)
+    q2[0] = q[0]
+    other = quintic_spline(times * 1.1, q2, np.zeros(7), np.zeros(7)).motion()
+    p2 = problem.replace(times=jnp.asarray(times * 1.1, jnp.float32), delta=0.9)
+    c = jitted(jnp.asarray(q2, jnp.float32), p2, CFG, executed=other)
+    assert jitted._cache_size() == size
+    assert float(c.violation) != float(a.violation)  # other values, the same program
+
+
+def test_executed_check_errors(problem, result):
+    bad = iamp.planner.ExecutedMotion(jnp.zeros((T - 2, 6, 7)))
+    with pytest.raises(ValueError, match=r"one polynomial per waypoint interval"):
+        _verify(result.trajectory, problem, CFG, executed=bad)
+    ok = _linear_pieces(result.trajectory, problem.times)
+    with pytest.raises(ValueError, match="substeps >= 1"):
+        _verify(result.trajectory, problem, dataclasses.replace(CFG, substeps=0), executed=ok)

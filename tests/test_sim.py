@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from iamp_jax import sim, task
+from iamp_jax import metrics, sim, task
 from iamp_jax.human import synthetic
 
 TASK = synthetic.TableTaskConfig()
@@ -119,7 +119,8 @@ def test_waving_person_makes_room_while_the_gripper_is_over_the_targets():
     # targets, and waves again once it has left
     assert spread(1.5, 4.0) > 0.2 and spread(5.0, 8.0) < 0.03 and spread(9.5, 12.0) > 0.2
     hand = np.asarray(p._hands["right"][int(7.5 * fps)])  # the hand point the body follows
-    assert np.linalg.norm(hand - p.rest["right"]) < 0.03
+    # at rest, made room: settled room_back towards the person
+    assert np.linalg.norm(hand - p.rest["right"] - [p.room_back, 0.0, 0.0]) < 0.03
     assert p.done_actions == []  # making room is still waiting
 
 
@@ -183,11 +184,14 @@ def test_workspace_poses_reach_their_targets():
 
 def test_track_commits_and_interpolates():
     tr = sim.Track(np.zeros(2))
-    tr.commit([1.0, 2.0], [[0.0, 0.0], [1.0, 2.0]])
+    tr.commit([1.0, 2.0], [[0.0, 0.0], [1.0, 2.0]])  # from rest to rest: the min-jerk move
     np.testing.assert_allclose(tr(1.5), [0.5, 1.0])
-    np.testing.assert_allclose(tr.velocity(1.5), [1.0, 2.0])
-    tr.commit([1.5, 3.0], [[0.5, 1.0], [0.5, 1.0]])  # replaces from 1.5 on
-    np.testing.assert_allclose(tr(2.0), [0.5, 1.0])
+    np.testing.assert_allclose(tr.velocity(1.5), [1.875, 3.75])
+    np.testing.assert_allclose(tr(0.5), [0.0, 0.0])  # held before the first commit
+    tr.commit([1.5, 3.0], [[0.5, 1.0], [0.5, 1.0]])  # replaces from 1.5 on, moving on
+    np.testing.assert_allclose(tr.velocity(1.5), [1.875, 3.75])  # C^2 at the junction
+    assert tr(2.0)[0] > 0.5  # it carries on, then comes back to rest at 3.0
+    np.testing.assert_allclose(tr(3.0), [0.5, 1.0])
     assert tr.end == 3.0
 
 
@@ -235,16 +239,17 @@ _TIMING = {"predict_ms_p50", "predict_ms_p99", "plan_ms_p50", "plan_ms_p99", "re
 def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
     ep = _episode(trained, seed=0)
     m = ep.metrics
-    assert m["contacts"] == 0 and m["contact_s"] == 0.0  # MuJoCo ground truth, delta 0.99
-    assert m["compiles"] == 0  # everything compiled before the first step
-    assert m["plan_steps"] > 10 and m["ok_fraction"] > 0.5
-    assert np.isfinite(m["smoothness"]) and m["min_distance_m"] > 0
-    assert np.isfinite(m["mhd_cm"]) and m["mhd_cm"] < m["mhd_hold_cm"]
-    assert m["fetch_order"][:1] == [0]  # the order starts with 0: the policy fetches it first
+    assert m.contacts == 0 and m.contact_s == 0.0  # MuJoCo ground truth, delta 0.99
+    assert m.compiles == 0  # everything compiled before the first step
+    assert m.plan_steps > 10 and m.ok_fraction > 0.5
+    assert np.isfinite(m.smoothness) and m.min_distance_m > 0
+    assert np.isfinite(m.mhd_cm) and m.mhd_cm < m.mhd_hold_cm
+    assert m.fetch_order[:1] == (0,)  # the order starts with 0: the policy fetches it first
     again = _episode(trained, seed=0)
-    for k, v in m.items():
+    figures = again.metrics.to_json()
+    for k, v in m.to_json().items():
         if k not in _TIMING:
-            assert again.metrics[k] == v or (np.isnan(v) and np.isnan(again.metrics[k])), k
+            assert figures[k] == v or (np.isnan(v) and np.isnan(figures[k])), k
     np.testing.assert_array_equal(ep.q, again.q)
     # the default clear_m: an object is there for the person only once the gripper has
     # withdrawn from it, after it let go
@@ -253,29 +258,30 @@ def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
 
 
 def test_closed_loop_without_prediction_uses_the_current_pose(trained):
-    ep = _episode(trained, seed=1, prediction=False, max_time=12.0, clear_m=0.15)
-    assert ep.metrics["compiles"] == 0
-    assert ep.metrics["plan_steps"] > 5
+    ep = _episode(trained, seed=1, prediction=False, max_time=20.0, clear_m=0.15, detour_ratio=3.0)
+    assert ep.metrics.compiles == 0
+    assert ep.metrics.plan_steps > 5
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
     planned = [s for s in ep.steps if s["status"] is not None]
     assert planned and all(s["duration"] > 0 for s in planned)
     # an escape (the least risky plan) happens only where braking was needed
     assert all(s["braking"] for s in planned if s["escape"])
-    assert sum(s["escape"] for s in planned) == ep.metrics["escapes"]
+    assert sum(s["escape"] for s in planned) == ep.metrics.escapes
     # a yield (braking instead of a detour) happens only for an ok plan that detours,
     # from a moving start; every ok plan is measured against the straight line
-    ratio = sim.LoopConfig().detour_ratio
+    ratio = 3.0  # the detour rules as an option (off by default)
+    assert sim.LoopConfig().detour_ratio == 0
     assert all(s["detour"] is not None for s in planned if s["status"] == 0)
     assert all(s["status"] == 0 and s["detour"] > ratio for s in planned if s["yielded"])
-    assert sum(s["yielded"] for s in planned) == ep.metrics["yields"]
+    assert sum(s["yielded"] for s in planned) == ep.metrics.yields
     # the MHD at every second sensed frame: the replanning steps' scores on the frames
     # both saw (one hand record serves both), and more windows than the steps
     m = ep.metrics
     frames = {h["k"]: h for h in ep.hand_frames}
     both = [s["hand_score"] for s in ep.steps if s.get("hand_score") and s["hand"]["k"] in frames]
     assert both and all(h == frames[h["k"]] for h in both)
-    assert m["mhd_frames_windows"] == len(frames) > 2 * m["mhd_windows"] > 0
-    assert m["mhd_frames_cm"] == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
+    assert m.mhd_frames_windows == len(frames) > 2 * m.mhd_windows > 0
+    assert m.mhd_frames_cm == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
     # start_after_dwell: the move after a release starts when the release dwell ends,
     # between replanning ticks, not at the next tick
     grasp_s = sim.LoopConfig().grasp_s
@@ -305,10 +311,18 @@ def test_closed_loop_that_ignores_the_person_is_the_straight_line_baseline(train
     ep = _episode(trained, seed=1, prediction=False, avoid=False, max_time=12.0)
     m = ep.metrics
     planned = [s for s in ep.steps if s["status"] is not None]
-    assert m["compiles"] == 0 and len(planned) > 5
+    assert m.compiles == 0 and len(planned) > 5
     assert all(s["status"] == 0 and s["bound"] == 0.0 for s in planned)
-    assert m["ok_fraction"] == 1.0 and m["escapes"] == 0 and m["yields"] == 0
-    assert np.isfinite(m["min_distance_m"]) and np.isfinite(m["smoothness"])
+    assert m.ok_fraction == 1.0 and m.escapes == 0 and m.yields == 0
+    assert np.isfinite(m.min_distance_m) and np.isfinite(m.smoothness)
+    # the acceleration figures come from the executed motion, through eq. 12's code
+    acc = metrics.acceleration_profile(ep.q, ep.times)
+    assert m.smoothness == acc.mean() and m.accel_integral == acc.integral() > 0
+    assert 0 < m.top1_share <= 1 and m.top1_share == acc.top_share(sim.TOP_FRACTION)
+    if ep.deliveries:
+        np.testing.assert_allclose(m.accel_integral / m.accel_per_delivery, len(ep.deliveries))
+    else:
+        assert np.isnan(m.accel_per_delivery)
 
 
 def test_the_last_delivery_counts_once_the_arm_rests_at_home():
@@ -326,7 +340,7 @@ def test_the_last_delivery_counts_once_the_arm_rests_at_home():
     )  # fmt: skip
     assert [f["action"] for f in ep.fetches] == order
     assert all("delivered_s" in d and d["grasped_s"] is not None for d in ep.deliveries)
-    assert ep.metrics["finished"] and ep.metrics["completion_s"] < 60.0
+    assert ep.metrics.finished and ep.metrics.completion_s < 60.0
 
 
 def test_closed_loop_with_position_control(trained):
@@ -340,9 +354,9 @@ def test_closed_loop_with_position_control(trained):
         ws, trained["pred"], sc.task_order, subject=subject, scene=scene, config=cfg, seed=2
     )
     m = ep.metrics
-    assert m["compiles"] == 0 and m["contacts"] == 0 and m["plan_steps"] > 3
-    assert 1e-4 < m["tracking_error_rad"] < 0.1
-    assert np.isfinite(m["smoothness"])
+    assert m.compiles == 0 and m.contacts == 0 and m.plan_steps > 3
+    assert 1e-4 < m.tracking_error_rad < 0.1
+    assert np.isfinite(m.smoothness)
     with pytest.raises(ValueError, match="execution must be"):
         sim.ReproduceConfig(execution="torque")
 
@@ -371,7 +385,8 @@ def test_loop_config_errors():
 
 
 def test_acceleration_integral_and_retiming():
-    from iamp_jax import metrics
+    """The loop's detour measure is ``metrics.acceleration_integral`` with the junction to
+    the motion before; a diverged plan (NaN) measures NaN instead of stopping the loop."""
     from iamp_jax.sim._timing import accel_integral, retimed
 
     rng = np.random.default_rng(0)
@@ -388,6 +403,10 @@ def test_acceleration_integral_and_retiming():
     par = (t**2)[:, None]
     J = accel_integral(par, t, par[1] / t[1])
     np.testing.assert_allclose(J, 4 * np.sum(0.5 * (t[2:] - t[:-2])), rtol=1e-6)
+    assert J == metrics.acceleration_integral(par, t, par[1] / t[1])
+    assert np.isnan(accel_integral(np.full_like(q, np.nan), times, qd0))
+    with pytest.raises(ValueError, match="strictly increasing"):  # a bug, not a plan: loud
+        accel_integral(q, times[::-1], qd0)
     # run twice as slow, the path is the same at twice the elapsed time
     slow = retimed(times, q, 2.0)
     np.testing.assert_allclose(slow(2.0 + 2 * (times - 2.0)), q, atol=1e-12)
@@ -397,7 +416,7 @@ def test_acceleration_integral_and_retiming():
 def test_format_table_prints_ours_beside_the_paper():
     sc = sim.scenario("1x4")
     metric = dict(mean=1.0, std=0.0)
-    summary = {k: metric for k in sim._reproduce._METRICS}
+    summary = {k: metric for k in sim.EpisodeMetrics.scalars()}
     row = dict(
         name=sc.name, group=sc.group, order=sc.order, delta=sc.delta, paper=sc.paper,
         pred=summary, nopred=dataclasses.replace(sc).paper and summary,
@@ -405,6 +424,10 @@ def test_format_table_prints_ours_beside_the_paper():
     text = sim.format_table([row])
     assert "1x4" in text and "2.96 / 1.08" in text and "52.0" in text
     assert "frames" in text.splitlines()[0]
+    assert max(len(line) for line in text.splitlines()) <= 160
+    # a row without the paired figures (written before them): dashes, the paper's ratio
+    paired = text.splitlines()[-1]
+    assert paired.startswith("1x4") and paired.count(" - ") >= 3 and "2.74" in paired
     summary["mhd_frames_cm"] = dict(mean=4.25, std=0.0)
     assert "4.2" in sim.format_table([row])
     del summary["mhd_frames_cm"]  # rows written before the frame scoring: a dash

@@ -7,11 +7,11 @@ arrangements, numbered as a 2x4 grid. Ids 0-3 form the row nearer the person and
 the far row. ``1x4`` uses ids 0-3, ``2x2`` uses 1, 2, 5, 6 and ``2x4`` uses all eight, so
 task orders read as in Table I (``"(1,5)->(2,6)"`` for 2x2).
 
-Action ``Take_i`` is one labelled segment with four phases:
-1. one hand reaches to object i (minimum jerk with a via-point bump, perhaps a hesitation);
-2. it dwells to grasp;
-3. it carries the object back to its rest position;
-4. it idles.
+Action ``Take_i`` is one labelled segment: after a short idle (the reaction time) one
+hand reaches to object i (minimum jerk with a via-point bump, perhaps a hesitation),
+dwells to grasp, carries the object sideways to the bin on its side of the body
+(``TableTaskConfig.bins``: the carry crosses the robot's delivery lanes), dwells to let
+go and returns to rest (the narrow preset: carries it back to rest).
 The other hand idles throughout. Elbows follow from two-link inverse kinematics with a
 natural swivel. The torso leans towards far objects.
 
@@ -93,6 +93,7 @@ __all__ = [
     "subject_summary",
     "rest_positions",
     "action_motion",
+    "bin_position",
     "body_poses",
     "observe",
     "idle_motion",
@@ -108,6 +109,8 @@ DEFAULT_ORDERS = {"1x4": "(0,1)->(2,3)", "2x2": "(1,5)->(2,6)", "2x4": "(0,4)->(
 _J = {name: i for i, name in enumerate(KINECT_UPPER_10.joints)}
 
 _NARROW = dict(
+    idle=(0.4, 1.0),
+    bins=None,
     speed_range=(0.85, 1.2),
     curvature=(0.0, 0.05),
     rest_dx=(0.0, 0.0),
@@ -155,8 +158,21 @@ class TableTaskConfig:
     segment spans 1.2-1.8 s."""
     grasp_dwell: tuple[float, float] = (0.3, 0.6)
     """Grasp dwell at the object (per reach, times the duration factor), s."""
-    idle: tuple[float, float] = (0.4, 1.0)
-    """Idle time before each reach (times the duration factor), s."""
+    idle: tuple[float, float] = (0.3, 0.6)
+    """Idle time before each reach (times the duration factor), s: in the closed loop,
+    the person's reaction time from the robot's release to the start of the reach (the
+    task has them take what the robot delivers); narrow: 0.4-1.0."""
+    bins: tuple[tuple[float, float, float], tuple[float, float, float]] | None = (
+        (0.50, -0.38, 0.06),
+        (0.50, 0.38, 0.06),
+    )
+    """Where the person drops what they took: (left, right) bins as (distance in front of
+    the shoulder line, lateral y, height above the table), m. An object goes to the bin
+    on its side of the body midline, so the carry runs sideways across the robot's
+    delivery lanes (the robot brings objects in from pickups beside it); then the hand
+    returns to rest. None: carry the object back to the rest position (narrow)."""
+    drop_dwell: tuple[float, float] = (0.2, 0.4)
+    """Dwell at the bin to let go (per take, times the duration factor), s."""
     lift: tuple[float, float] = (0.04, 0.08)
     """Vertical lift of the path at mid-move (per move, times ``lift_scale``), m."""
     lift_scale: tuple[float, float] = (0.5, 1.6)
@@ -211,11 +227,18 @@ class TableTaskConfig:
             "height_range", "speed_range", "reach_duration", "grasp_dwell", "idle", "lift",
             "lift_scale", "curvature", "peak_time", "rest_dx", "rest_dy", "rest_dz",
             "shoulder_offset", "crossover", "hesitation", "hesitation_s", "hesitation_at",
-            "hesitation_depth",
+            "hesitation_depth", "drop_dwell",
         ):  # fmt: skip
             v = getattr(self, name)
             if len(v) != 2 or not v[0] <= v[1]:
                 raise ValueError(f"{name} must be a (lo, hi) range with lo <= hi, got {v}.")
+        if self.bins is not None:
+            b = np.asarray(self.bins, np.float64)
+            if b.shape != (2, 3) or not np.all(np.isfinite(b)) or not b[0, 1] < b[1, 1]:
+                raise ValueError(
+                    "bins must be None or ((dx, y, z) left, (dx, y, z) right) with the left "
+                    f"bin at the smaller y, got {self.bins}."
+                )
         if not (0.3 <= self.peak_time[0] and self.peak_time[1] <= 0.7):
             raise ValueError(f"peak_time must lie within [0.3, 0.7], got {self.peak_time}.")
         if not 0 <= self.left_handed <= 1:
@@ -464,7 +487,8 @@ def rest_positions(subject: dict, config: TableTaskConfig) -> dict[str, np.ndarr
 def action_motion(
     rng, subject: dict, config: TableTaskConfig, rest, target, lead_in=True, reach_via=None
 ):
-    """One ``Take`` action's hand motion at ``config.fps``: idle, reach, grasp, carry back.
+    """One ``Take`` action's hand motion at ``config.fps``: idle, reach, grasp, carry to the
+    bin, let go and return to rest (without bins: carry back to rest).
 
     The hand is chosen by the subject's handedness rule; the other hand idles. Shared by
     ``table_task`` and the closed loop's simulated person (``iamp_jax.sim``).
@@ -484,8 +508,8 @@ def action_motion(
 
     Returns:
       ``(side, hand (n, 3), other (n, 3), phases)``: the moving hand's name, both hands'
-      positions, and the frame index where the reach starts, the grasp starts and the
-      carry starts.
+      positions, and the frame index where the reach starts, the grasp starts, the carry
+      starts and the hand lets go of the object (over its bin; without bins, the end).
     """
     fps = config.fps
     xrng, warp = subject["xrng"], subject["warp"]
@@ -510,22 +534,38 @@ def action_motion(
         n_total = n_reach + extra
         pause = (at, extra / n_total, depth, _RAMP_S * fps / n_total)
         n_reach = n_total
+    reach_at = sum(len(x) for x in seq)
     seq.append(_move(rest[side], target, n_reach, lift(), lateral, warp, pause, reach_via))
+    grasp_at = reach_at + len(seq[-1])
     seq.append(idle_motion(target, nframes(config.grasp_dwell, speed), rng, amp=0.002))
-    seq.append(
-        _move(
-            target,
-            rest[side],
-            nframes(config.reach_duration, speed),
-            lift(),
-            -0.5 * lateral,
-            warp,
-        )
-    )
-    starts = np.cumsum([0] + [len(x) for x in seq])[-4:-1]
+    carry_at = grasp_at + len(seq[-1])
+    bin_at = bin_position(config, target)
+    away = rest[side] if bin_at is None else bin_at
+    # a move to or from the bin lasts in proportion to its length against the reach's, so
+    # that it keeps the reach's peak speed (min-jerk: 1.875 D / T)
+    reach_d = max(float(np.linalg.norm(target - rest[side])), 0.1)
+    slower = lambda a, b: max(1.0, float(np.linalg.norm(b - a)) / reach_d)  # noqa: E731
+    k = speed if bin_at is None else speed * slower(target, away)
+    seq.append(_move(target, away, nframes(config.reach_duration, k), lift(), -0.5 * lateral, warp))
+    if bin_at is not None:  # let go over the bin, then back to rest
+        seq.append(idle_motion(bin_at, nframes(config.drop_dwell, speed), rng, amp=0.002))
+        drop_at = sum(len(x) for x in seq)
+        k = speed * slower(bin_at, rest[side])
+        seq.append(_move(bin_at, rest[side], nframes(config.reach_duration, k), lift(), 0.0, warp))
     hand_seq = np.concatenate(seq)
+    if bin_at is None:
+        drop_at = len(hand_seq)
     other_seq = idle_motion(rest[other], len(hand_seq), rng)
-    return side, hand_seq, other_seq, tuple(int(x) for x in starts)
+    return side, hand_seq, other_seq, (reach_at, grasp_at, carry_at, drop_at)
+
+
+def bin_position(config: TableTaskConfig, target) -> np.ndarray | None:
+    """(3,) the bin (``TableTaskConfig.bins``) an object taken at ``target`` (3,) goes to:
+    the one on its side of the body midline (y = 0), m; None without bins."""
+    if config.bins is None:
+        return None
+    dx, y, z = config.bins[0] if float(np.asarray(target)[1]) < 0 else config.bins[1]
+    return np.array([config.person_x - dx, y, z], np.float64)
 
 
 def _demonstration(

@@ -44,7 +44,10 @@ from ._program import PlannerState as PlannerState
 from ._program import smoothing_basis as smoothing_basis
 from ._scenario import crossing_problem as crossing_problem
 from ._scenario import random_problem as random_problem
+from ._verify import Q_TOL as Q_TOL
+from ._verify import RATE_TOL as RATE_TOL
 from ._verify import CheckPoints as CheckPoints
+from ._verify import ExecutedMotion as ExecutedMotion
 from ._verify import Verification as Verification
 from ._verify import box_sdf as box_sdf
 from ._verify import check_points as check_points
@@ -77,6 +80,9 @@ __all__ = [
     "trajectory_cost",
     "verify",
     "Verification",
+    "ExecutedMotion",
+    "Q_TOL",
+    "RATE_TOL",
     "check_points",
     "CheckPoints",
     "derivatives",

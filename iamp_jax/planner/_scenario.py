@@ -52,8 +52,15 @@ def crossing_problem(
     """
     robot = robot or iiwa14()
     line = np.linspace(Q_LEFT, Q_RIGHT, n_waypoints)
-    mid = np.asarray(robot.flange(jax.numpy.asarray(line[n_waypoints // 2], np.float32)))[:3, 3]
+    q_mid = jax.numpy.asarray(line[n_waypoints // 2], np.float32)
+    mid = np.asarray(robot.flange(q_mid))[:3, 3]
     hand = mid - np.array([0.0, 0.0, 0.08])
+    # a tool on the flange (its spheres on the last link) hangs lower: keep the forearm
+    # 4.9 cm below its lowest point, as it lies below the bare flange's wrist capsule
+    tool = np.asarray(robot.sphere_link) == robot.n_links - 1
+    if tool.any():
+        S = np.asarray(robot.spheres(q_mid))[tool]
+        hand[2] = min(hand[2], float(np.min(S[:, 2] - S[:, 3])) - 0.049)
     u = np.linspace(0.0, 1.0, n_spheres)[:, None]
     arm = hand + u * np.array([0.35, 0.0, -0.05])  # forearm from the hand towards the elbow
     w = 0.5 ** np.arange(n_actions)

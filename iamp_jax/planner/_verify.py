@@ -2,9 +2,12 @@
 
 What ``verify`` certifies, and under which model:
 
-- **Executed motion.** The robot moves between waypoints by linear interpolation in joint
-  space (piecewise-constant joint velocity), the motion whose finite differences
-  ``derivatives`` checks against the velocity and acceleration limits.
+- **Executed motion.** By default the robot moves between waypoints by linear
+  interpolation in joint space (piecewise-constant joint velocity), the motion whose
+  finite differences ``derivatives`` checks against the velocity and acceleration limits.
+  With ``executed`` (an ``ExecutedMotion``: one polynomial per waypoint interval, e.g. the
+  closed loop's quintic spline) that motion is checked instead, as executed: its own
+  velocity and acceleration, and its whole range within every sub-interval (below).
 - **Continuous time.** With ``PlannerConfig.substeps = n > 0`` every waypoint interval is
   split into n sub-intervals. Each is checked once, at its midpoint, with every robot
   sphere's radius grown by a rigorous bound on how far its centre travels within the
@@ -12,6 +15,19 @@ What ``verify`` certifies, and under which model:
   contains the moving sphere at every instant, so static clearance, self clearance and the
   human bound hold over the whole motion, not only at check points. ``n = 0`` checks the
   waypoints only (fast, not rigorous in between).
+- **Polynomial motion** (``executed``). On each sub-interval, each joint's polynomial is
+  rewritten in the Bernstein basis of that sub-interval; by the convex-hull property its
+  values lie between the smallest and largest Bernstein coefficient. That gives a box
+  ``|q_j(t) - m_j| <= e_j`` (m the box's centre, e its half-widths) containing the
+  executed configuration at every instant of the sub-interval, and the same for the
+  velocity and the acceleration (the derivative polynomials). The check point is the
+  box's centre, and each sphere is grown by ``swept_spheres(m, e)``: for any q' in the
+  box, the straight segment from m to q' is ``m + tau (q' - m)`` with ``|q' - m| <= e``, so
+  ``||c(q') - c(m)|| <= sweep_bound(m, q' - m) <= sweep_bound(m, e)`` (the bound grows with
+  every ``|dq_j|``). The grown sphere therefore contains the sphere of every configuration
+  the polynomial passes through in the sub-interval, whatever path it takes inside the box.
+  The check points' times, and so the human side, are the linear check's. (Exact in exact
+  arithmetic; float32 round-off, about 1e-7 relative, is the linear check's too.)
 - **Human model.** Each human sphere centre is Gaussian (the prediction, eqs. 8-9). Between
   waypoints its mean moves linearly and its covariance is interpolated linearly; within a
   sub-interval the centre's deviation from its mean is taken as fixed, so the human sphere
@@ -31,6 +47,8 @@ What ``verify`` certifies, and under which model:
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import jax
@@ -43,6 +61,9 @@ from ..kernels._geometry import sq_dist
 from ._problem import PlannerConfig, PlanningProblem
 
 __all__ = [
+    "Q_TOL",
+    "RATE_TOL",
+    "ExecutedMotion",
     "Verification",
     "CheckPoints",
     "check_points",
@@ -55,6 +76,31 @@ __all__ = [
     "log_peak",
     "take_pairs",
 ]
+
+
+Q_TOL = 1e-5
+"""rad (m for prismatic joints): how far past its position limits (and, for an
+``ExecutedMotion``, off continuity and the start) a joint may be and still pass."""
+RATE_TOL = 1e-3
+"""Relative tolerance of the velocity and acceleration limits: ``|v| / v_max - 1`` and
+``|a| / a_max - 1`` (and, for an ``ExecutedMotion``, velocity jumps over ``v_max``) may
+reach it and still pass."""
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class ExecutedMotion:
+    """The motion the robot executes between the waypoints: one polynomial per interval.
+
+    On ``[times[i], times[i + 1]]`` (``times``: the problem's) joint j follows
+    ``q_j(times[i] + s) = sum_m coeffs[i, m, j] s^m``, and after the last waypoint it
+    holds. ``verify(..., executed=...)`` checks this motion instead of the waypoints'
+    linear interpolation (module docstring).
+    """
+
+    coeffs: jax.Array
+    """(T - 1, K + 1, dof) power-basis coefficients of a degree-K polynomial per interval,
+    in the time since the interval's first waypoint, rad / s^m."""
 
 
 @jax.tree_util.register_dataclass
@@ -112,11 +158,20 @@ class CheckPoints:
 
 
 def derivatives(q, times, qd_start):
-    """Velocities (T-1, dof) and accelerations (T, dof) of q (T, dof)."""
+    """Velocities (T-1, dof) and accelerations (T, dof) of q (T, dof).
+
+    Interior accelerations are the non-uniform second differences. At the two ends the
+    motion must meet a given velocity (``qd_start`` at the start, rest at the goal):
+    there the acceleration is that of the parabola through the end point with that
+    velocity and through its neighbour, ``2 (v_0 - qd_start) / h_0`` and
+    ``2 (0 - v_last) / h_last``, twice the plain difference. A smooth motion through the
+    waypoints (the executed spline) needs at least that much; the plain difference let
+    the planner call a start from rest feasible that the executed spline could not follow
+    within the acceleration limits."""
     dt = jnp.diff(times)
     v = jnp.diff(q, axis=0) / dt[:, None]
     vb = jnp.concatenate([qd_start[None], v, jnp.zeros_like(v[:1])])  # (T+1, dof)
-    dtb = jnp.concatenate([dt[:1], dt, dt[-1:]])
+    dtb = jnp.concatenate([jnp.zeros_like(dt[:1]), dt, jnp.zeros_like(dt[:1])])
     a = jnp.diff(vb, axis=0) / (0.5 * (dtb[1:] + dtb[:-1]))[:, None]
     return v, a
 
@@ -162,12 +217,84 @@ def _lerp_checks(x, n: int):
     return mid.reshape((-1,) + x.shape[1:]), half.reshape((-1,) + x.shape[1:])
 
 
-def check_points(q, problem: PlanningProblem, config: PlannerConfig) -> CheckPoints:
-    """Robot spheres and human Gaussians at the check points of q (T, dof)."""
+@functools.lru_cache(maxsize=32)
+def _bernstein_matrices(K: int, n: int) -> np.ndarray:
+    """(n, K + 1, K + 1) static maps from a degree-K polynomial's scaled power coefficients
+    ``d_m = c_m (h / n)^m`` on ``[0, h]`` to its Bernstein coefficients on each of the n
+    sub-intervals ``[k h / n, (k + 1) h / n]``: ``b[k, j] = sum_m d_m M[k, m, j]``.
+
+    With ``s = (h / n)(k + u)``, ``u`` in [0, 1]: ``p = sum_l a_l u^l`` with
+    ``a_l = sum_m d_m C(m, l) k^(m - l)``, and ``b_j = sum_{l <= j} C(j, l) / C(K, l) a_l``."""
+    B = np.zeros((K + 1, K + 1))
+    for j in range(K + 1):
+        for l in range(j + 1):
+            B[l, j] = math.comb(j, l) / math.comb(K, l)
+    out = np.zeros((n, K + 1, K + 1))
+    for k in range(n):
+        S = np.zeros((K + 1, K + 1))
+        for m in range(K + 1):
+            for l in range(m + 1):
+                S[m, l] = math.comb(m, l) * float(k) ** (m - l)
+        out[k] = S @ B
+    return out
+
+
+def _poly_ranges(coeffs, times, n: int, order: int):
+    """Rigorous bounds on the ``order``-th derivative of piecewise polynomials coeffs
+    (T - 1, K + 1, dof) over each of the n sub-intervals of every interval of times (T,):
+    ``(lo, hi)`` (T - 1, n, dof) from the Bernstein coefficients (module docstring), and
+    ``(start, end)`` (T - 1, dof), the derivative at each interval's ends (its first and
+    last Bernstein coefficients)."""
+    c, K = coeffs, coeffs.shape[1] - 1
+    for _ in range(order):
+        if K == 0:
+            c = jnp.zeros_like(c)
+            break
+        c = c[:, 1:] * jnp.arange(1, K + 1, dtype=c.dtype)[None, :, None]
+        K -= 1
+    step = (jnp.diff(times) / n).astype(c.dtype)  # (T - 1,) sub-interval length, s
+    d = c * step[:, None, None] ** jnp.arange(K + 1, dtype=c.dtype)[None, :, None]
+    M = jnp.asarray(_bernstein_matrices(K, n), c.dtype)
+    b = jnp.einsum("pmd,kmj->pkjd", d, M)  # (T - 1, n, K + 1, dof)
+    return jnp.min(b, axis=2), jnp.max(b, axis=2), b[:, 0, 0], b[:, -1, -1]
+
+
+def _check_executed(executed: ExecutedMotion, problem: PlanningProblem, config: PlannerConfig):
+    """Host-side validation of ``executed`` against the problem's static shapes."""
+    T, dof = config.n_waypoints, problem.robot.dof
+    shape = tuple(executed.coeffs.shape)
+    if len(shape) != 3 or shape[0] != T - 1 or shape[2] != dof or shape[1] < 2:
+        raise ValueError(
+            f"executed.coeffs must be (T - 1, K + 1, dof) = ({T - 1}, K + 1, {dof}) with "
+            f"K >= 1, got {shape}: one polynomial per waypoint interval of the problem."
+        )
+    if config.substeps < 1:
+        raise ValueError(
+            "checking an executed motion needs config.substeps >= 1 (its range is bounded "
+            "per sub-interval); set PlannerConfig(substeps=4)."
+        )
+
+
+def check_points(
+    q, problem: PlanningProblem, config: PlannerConfig, executed: ExecutedMotion | None = None
+) -> CheckPoints:
+    """Robot spheres and human Gaussians at the check points of q (T, dof).
+
+    Args:
+      q: (T, dof) waypoints, rad.
+      problem: the planning problem (times, robot, human).
+      config: ``substeps`` sets the check points.
+      executed: optional motion between the waypoints (``ExecutedMotion``). Given, each
+        check point's robot spheres sit at the centre of the motion's Bernstein box over
+        its sub-interval and are grown to cover the whole box (module docstring); q is
+        then not used. None: the linear interpolation of q.
+    """
     h = problem.human
     n = config.substeps
     covs = h.full_covs()
     H = h.radii.shape[0]
+    if executed is not None:
+        _check_executed(executed, problem, config)
     if n == 0:
         spheres = jax.vmap(problem.robot.spheres)(q)
         T = q.shape[0]
@@ -178,7 +305,12 @@ def check_points(q, problem: PlanningProblem, config: PlannerConfig) -> CheckPoi
             human_covs=covs,
             human_radii=jnp.broadcast_to(h.radii, (T, H)),
         )
-    q_mid, dq = _lerp_checks(q, n)
+    if executed is None:
+        q_mid, dq = _lerp_checks(q, n)
+    else:
+        lo, hi, _, _ = _poly_ranges(executed.coeffs, problem.times, n, 0)  # (T - 1, n, dof)
+        q_mid = (0.5 * (lo + hi)).reshape(-1, lo.shape[-1])
+        dq = (0.5 * (hi - lo)).reshape(-1, lo.shape[-1])
     levers = problem.robot.lever_arms()
     spheres = jax.vmap(lambda a, b: problem.robot.swept_spheres(a, b, levers))(q_mid, dq)
     t_mid, _ = _lerp_checks(problem.times, n)
@@ -272,21 +404,67 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     return jnp.where(jnp.sum(w) > 0, b, 0.0)
 
 
-def verify(q, problem: PlanningProblem, config: PlannerConfig) -> Verification:
+def _executed_limits(executed: ExecutedMotion, problem: PlanningProblem, n: int):
+    """``(ex_q, ex_v, ex_a)`` of an executed motion: how far its range passes the position
+    limits (rad), or it jumps, or it leaves ``q_start``; ``|qd| / v_max - 1`` over its
+    Bernstein bounds, or its velocity jumps (at a waypoint, at the start against
+    ``qd_start``, at the end against the hold) over ``v_max``; and ``|qdd| / a_max - 1``."""
+    rob, c, times = problem.robot, executed.coeffs, problem.times
+    lo, hi, p0, p1 = _poly_ranges(c, times, n, 0)
+    lo_v, hi_v, v0, v1 = _poly_ranges(c, times, n, 1)
+    lo_a, hi_a, _, _ = _poly_ranges(c, times, n, 2)
+    past = jnp.maximum(jnp.max(hi - rob.q_limits[:, 1]), jnp.max(rob.q_limits[:, 0] - lo))
+    jump_q = jnp.max(jnp.abs(p1[:-1] - p0[1:]), initial=0.0)
+    off_q = jnp.max(jnp.abs(p0[0] - problem.q_start))
+    ex_q = jnp.maximum(past, jnp.maximum(jump_q, off_q))
+    v_in = jnp.max(jnp.maximum(hi_v, -lo_v) / rob.v_limits) - 1.0
+    v_from = jnp.concatenate([problem.qd_start[None], v1])  # arriving at each waypoint
+    v_to = jnp.concatenate([v0, jnp.zeros_like(v0[:1])])  # leaving it (the hold at the end)
+    jump_v = jnp.max(jnp.abs(v_to - v_from) / rob.v_limits)
+    ex_v = jnp.maximum(v_in, jump_v)
+    ex_a = jnp.max(jnp.maximum(hi_a, -lo_a) / rob.a_limits) - 1.0
+    return ex_q, ex_v, ex_a
+
+
+def verify(
+    q, problem: PlanningProblem, config: PlannerConfig, executed: ExecutedMotion | None = None
+) -> Verification:
     """Feasibility of one trajectory q (T, dof), rigorous under the module's model.
 
     Feasible means: joint limits hold; static and self clearance >= 0 over the whole
     executed motion (every sub-interval, ``config.substeps``); and the collision bound
     (``config.risk``, ``config.bound``) <= 1 - delta at every check point of the dynamic
     window.
+
+    Args:
+      q: (T, dof) waypoints, rad.
+      problem: the planning problem.
+      config: the planner config (substeps, window, risk, bound).
+      executed: optional ``ExecutedMotion``, the polynomials the robot executes between
+        the waypoints (``coeffs`` (T - 1, K + 1, dof); jit-able, one program per K). Given,
+        the limits are those of the polynomials themselves (rigorous Bernstein bounds on
+        the position range, the velocity and the acceleration in every sub-interval,
+        within ``Q_TOL`` / ``RATE_TOL``), the motion must be continuous with a continuous
+        velocity, start at ``q_start`` with ``qd_start`` and end at rest; the clearances
+        and the human bound are checked on spheres that cover the polynomials' range in
+        each sub-interval (module docstring: why they do). q is then not used. None: the
+        linear interpolation of q, as before.
+
+    Raises:
+      ValueError: ``executed`` of another shape than (T - 1, K + 1, dof), or with
+        ``config.substeps = 0``.
     """
     rob = problem.robot
-    v, a = derivatives(q, problem.times, problem.qd_start)
-    ex_q = jnp.maximum(jnp.max(q - rob.q_limits[:, 1]), jnp.max(rob.q_limits[:, 0] - q))  # rad
-    ex_v = jnp.max(jnp.abs(v) / rob.v_limits) - 1.0
-    ex_a = jnp.max(jnp.abs(a) / rob.a_limits) - 1.0
-    limits_ok = (ex_q <= 1e-5) & (ex_v <= 1e-3) & (ex_a <= 1e-3)
-    cp = check_points(q, problem, config)
+    if executed is None:
+        v, a = derivatives(q, problem.times, problem.qd_start)
+        ex_q = jnp.maximum(jnp.max(q - rob.q_limits[:, 1]), jnp.max(rob.q_limits[:, 0] - q))
+        ex_v = jnp.max(jnp.abs(v) / rob.v_limits) - 1.0
+        ex_a = jnp.max(jnp.abs(a) / rob.a_limits) - 1.0
+    else:
+        _check_executed(executed, problem, config)
+        ex_q, ex_v, ex_a = _executed_limits(executed, problem, config.substeps)
+    limits_ok = (ex_q <= Q_TOL) & (ex_v <= RATE_TOL) & (ex_a <= RATE_TOL)
+    cp = check_points(q, problem, config, executed)
     moving = moving_index(rob)
     clearance = jnp.min(static_distances(problem, cp.spheres[:, moving]), initial=jnp.inf)
     self_clear = jnp.min(rob.self_distances(cp.spheres), initial=jnp.inf)

@@ -9,7 +9,8 @@ start of step k (time t):
    ``HumanPrediction``; ``planner.human_spheres`` turns it into sphere Gaussians at the
    plan's waypoint times, measured from the time of the last sensed frame, so the
    prediction's age and the planning latency are part of the time offset. The
-   "no prediction" arm uses only the current sensed pose, held still with ``hold_sigma``.
+   "no prediction" arm uses only the current sensed pose, held still with the
+   prediction's sensing variance (the same sensor model as the prediction arm's).
    When a joint was untracked for the whole window, the last seen pose is held with
    ``hold_sigma + 1 m/s x age`` (a documented conservative fallback).
 3. **Plan** (``iamp.plan``) the robot's move from the state it will have at t + step_s
@@ -18,8 +19,12 @@ start of step k (time t):
    nominal finish (min-jerk at half the velocity and acceleration limits, at least
    ``min_move_s``). If no start is feasible, the arm brakes (``planner.brake``, as
    ``planner.hold_if_infeasible`` does), the step counts as delay, and the move ends later.
-4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the linear
-   interpolation ``verify`` certifies), or, with a scene built with ``mode="position"``,
+   The track executes the C^2 spline through the waypoints (``Track``), so a plan is
+   committed only if ``verify`` passes that spline too (``executed``); an ok plan whose
+   spline fails is treated as not ok, and braking, checked the same way, counts as
+   unsafe when its spline fails.
+4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the spline
+   ``verify`` checked as executed), or, with a scene built with ``mode="position"``,
    by MuJoCo's position actuators tracking it (gravity compensated), while MuJoCo gives
    the ground truth at ``physics_dt``: robot-human contacts and the minimum robot-human
    distance, between replanning steps too. The person advances with the scene and reacts
@@ -50,6 +55,7 @@ from .. import metrics, planner
 from ..human import KINECT_UPPER_10
 from ..planner import CostWeights
 from ..task import TaskOrder
+from ._metrics import TOP_FRACTION, EpisodeMetrics
 from ._obstacle import (
     as_seen,
     cv_forecast,
@@ -57,6 +63,7 @@ from ._obstacle import (
     human_obstacle,
     score_frames,
     score_hand,
+    sensed_pose,
     spheres_fn,
     synthetic_pose,
 )
@@ -70,6 +77,13 @@ __all__ = ["LoopConfig", "Episode", "run_episode", "warm_up"]
 _plan = jax.jit(planner.plan, static_argnames="config")
 _verify = jax.jit(planner.verify, static_argnames="config")
 _line = jax.jit(planner.initial_trajectories, static_argnames="config")
+
+
+def _executes(track: Track, times, path, prob, pcfg) -> planner.Verification:
+    """``verify`` of waypoints ``path`` (T, dof) at ``times`` (T,) as ``track`` would
+    execute them (``Track.spline``: the quintic from its state at ``times[0]``)."""
+    motion = track.spline(times, path).motion()
+    return _verify(jnp.asarray(path, jnp.float32), prob, pcfg, executed=motion)
 
 
 @jax.jit
@@ -128,30 +142,42 @@ class LoopConfig:
             lr_decay=0.05,
             covariant=True,
             stop_every=0,
+            static_margin=0.025,
+            limit_fraction=0.6,
         )
     )
     """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
-    (``waypoint_grid``); every step runs all 40 iterations (no early stopping: the Table I/II
+    (``waypoint_grid``); the static cost asks for 4 cm of clearance (the tool passes 3
+    cm above the table at picks and places, and the check between waypoints is stricter
+    than the cost at them); every step runs all 40 iterations (no early stopping: the Table I/II
     figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
     (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. With the
     covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
     21.5 to 7.4 and 13.2 with prediction (seeds 0 and 1), and over Table I without
     prediction from 2.8-6.4 to 0.7-2.3."""
-    weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=5e-2))
+    weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=5e-2, static=1e4))
     """Cost weights of every plan (traced: changing them does not recompile). The
     acceleration weight is 50x the planner's default: eq. 12 is the loop's figure of
     merit."""
     window_s: float = 0.75
-    """Time the dynamic window covers from the plan's start: the step it will execute
-    plus the iiwa's braking time (about 0.2 s) and a margin, s."""
+    """Longest time the dynamic window covers from the plan's start, s. The window also
+    ends where the prediction does (its horizon, n_f frames after the last sensed frame
+    the plan was given: eq. 6 stops at the horizon), and covers at least ``step_s`` (the
+    step the plan will execute). With the paper's 1 s horizon and 0.5 s steps it spans
+    the 0.5 s the robot will execute."""
     hold_sigma: float = 0.03
-    """Standard deviation of the held current pose (no-prediction arm, fallback), m."""
+    """Standard deviation of the held current pose where the sensor model is unknown
+    (a predictor without one) and, grown by 1 m/s times the age, of a pose held over a
+    window that never tracked a joint, m. Otherwise a held pose (the no-prediction arm, a
+    waiting person) takes the prediction's sensing variance of the current pose
+    (``HumanPrediction.current_var``), the same model the prediction arm's spheres start
+    from."""
     task_aware: bool = True
     """The prediction arm uses what the robot knows of the task (paper VII: "the human
     waits till the robot delivers the object"): an action ``Take_i`` can be under way
     only from the robot's delivery of object ``i`` until the person has finished taking
     it. With none of them and the person at rest (``rest_m``, ``rest_s``), the person is
-    waiting: the current pose is held with ``hold_sigma``, the no-prediction arm's
+    waiting: the current pose is held with its sensing variance, the no-prediction arm's
     obstacle, instead of the predictor's mixture (which, from a resting window, predicts
     a reach that cannot start yet). False: the predictor's mixture at every step."""
     condition_on_task: bool = False
@@ -168,22 +194,12 @@ class LoopConfig:
     its mean, even at its turn; the smoothed sensor jitter stays under 3 cm."""
     clear_m: float = 0.15
     """An object counts as delivered, for the person and for the task-aware prediction,
-    once the gripper has released it and moved this far from where it let go, m: the
-    person waits for the gripper to withdraw before reaching under it (paper VII: "the
-    human waits till the robot delivers the object"); or once every object is fetched
-    and the arm rests at home. (On 2x2 and 2x4, home holds the flange 12.7 cm from
-    where it releases objects 5 and 6: when one of them came last, the person used to
-    wait for it until the episode timed out.) 0: from the release on, so that
-    the person may reach for it under the gripper while it still dwells there (the
-    tables' earlier runs were measured so). With the timing rules below, 1x4 (one
-    task policy) went from 0 to 0.15 as follows, eq. 12 with prediction (without): seeds
-    0-2 3.43 / 4.04 / 2.16 -> 1.98 / 0.76 / 1.05 (0.91 / 0.70 / 1.13 -> 0.80 / 1.17 /
-    1.27), seeds 3-5 1.85 / 2.43 / 2.69 -> 1.53 / 1.28 / 2.08 (0.89 / 0.67 / 0.69 ->
-    0.93 / 0.91 / 0.84); 2x4 seeds 0-1 10.80 / 6.81 -> 5.83 / 3.21 (0.98 / 0.95 ->
-    0.82 / 1.10). The retreats from a release, where the predicted reach came at the
-    gripper and even braking broke the bound, were most of the prediction arm's eq. 12
-    (before the timing rules, 0.15 alone did not help: the reaches then overlapped the
-    next delivery)."""
+    once the gripper has released it and moved this far from where it let go, m; or once
+    every object is fetched and the arm rests at home (home may lie within ``clear_m`` of
+    the last release). 0 (the default): from the release on; the person then reaches
+    after their reaction time (``TableTaskConfig.idle``, 0.3-0.6 s) while the gripper
+    leaves (paper VII: the person picks up what the robot delivers, "which can cause
+    collisions with the robot arm")."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
     start_after_dwell: bool = True
@@ -191,20 +207,16 @@ class LoopConfig:
     pose the robot holds), not at the next replanning tick after it: the robot no longer
     idles up to ``step_s`` after every grasp and release, and after a release it is on its
     way before the person's reach for the object gets there."""
-    detour_ratio: float = 3.0
-    """A plan ``detours`` when its acceleration integral (eq. 12 times the duration, with
-    the junction to the current motion) exceeds this multiple of the straight line's (at
-    least ``J_FLOOR``). For a detour the loop tries the move ``slow_down`` times slower
-    (the person may have passed by then) and keeps the smoother of the two ok plans; if
-    the kept plan still detours and the robot is moving, it yields instead: brakes to rest
-    for one step, when braking is certified safe and smoother (a delay, like a wait), but
-    not to a person who waits for the robot (``task_aware``: nothing to take, at rest),
-    who will not pass: on delta 0.99, seed 2, the arm yielded 23 times to such a person,
-    who waited 113 s, and the episode ran out of time. 0:
-    execute every ok plan as it comes. With both timing rules on 1x4 (seeds 0-2, one task
-    policy, ``clear_m=0``), eq. 12 with prediction 5.47 / 7.15 / 10.57 -> 3.43 / 4.04 /
-    2.16 and without 2.08 / 0.94 / 2.89 -> 0.91 / 0.70 / 1.13; the loop ran 1.5x instead
-    of 2.2x real time (seed 0, with prediction: the second plans)."""
+    detour_ratio: float = 0.0
+    """The detour rules, off by default (0): the paper's robot waits only when no plan is
+    feasible, and these rules reshape the figures. With a ratio r > 0, a plan detours
+    when its acceleration integral (eq. 12 times the duration, with the junction to the
+    current motion) exceeds r times the straight line's (at least ``J_FLOOR``); the loop
+    then tries the move ``slow_down`` times slower and keeps the smoother of the two ok
+    plans; if the kept plan still detours and the robot is moving, it yields instead:
+    brakes to rest for one step, when braking is certified safe and smoother (a delay,
+    like a wait), but not to a person who waits for the robot (``task_aware``: nothing
+    to take, at rest), who will not pass."""
     slow_down: float = 1.5
     """Duration factor of the slower alternative to a detour (1: none)."""
     min_move_s: float = 1.0
@@ -243,8 +255,8 @@ class LoopConfig:
 class Episode:
     """What one closed-loop episode measured (times in s, distances in m)."""
 
-    metrics: dict
-    """Scalar metrics (see ``run_episode``)."""
+    metrics: EpisodeMetrics
+    """The episode's figures (each field documents its own)."""
     times: np.ndarray
     """(N,) executed-trajectory sample times at ``smooth_dt``."""
     q: np.ndarray
@@ -305,23 +317,15 @@ def run_episode(
       progress: show a progress bar over simulated time.
 
     Returns:
-      ``Episode`` whose ``metrics`` hold: ``smoothness`` (eq. 12 on the executed
-      trajectory at ``smooth_dt``), ``mhd_cm`` (moving hand, 1 s, mixture mean vs truth)
-      beside ``mhd_hold_cm`` and ``mhd_cv_cm``, over the ``mhd_windows`` replanning steps
-      whose hand moves; the same at every second sensed frame of the episode
-      (``mhd_frames_cm``, ``mhd_frames_cv_cm``, ``mhd_frames_hold_cm`` over
-      ``mhd_frames_windows``: the steps fall where the robot's moves put them, which can
-      oversample the hard windows of a reach's onset), ``predict_ms_p50/p99``,
-      ``plan_ms_p50/p99``, ``completion_s``, ``delay_s``, ``human_wait_s``,
-      ``contacts`` (contact events), ``contact_s`` (duration), ``contact_step_fraction``,
-      ``min_distance_m``, ``ok_fraction`` (planning steps with status ok),
-      ``unsafe_brakes`` (steps where even braking failed the check), ``escapes`` (of those,
-      steps that took the least risky plan instead), ``slowed`` (detours replaced by the
-      slower move) and ``yields`` (detours replaced by braking; ``LoopConfig.detour_ratio``),
-      ``compiles`` (during the episode),
-      ``realtime_factor`` (simulated / wall seconds), ``tracking_error_rad`` (largest
-      joint deviation of the executed motion from the committed track: 0 in kinematic
-      playback), ``finished``.
+      ``Episode`` whose ``metrics`` is an ``EpisodeMetrics``: on the executed motion at
+      ``smooth_dt``, eq. 12 (``smoothness``), the acceleration integral (in all and per
+      delivery) and the share of it the top 1 % of the samples hold; the moving hand's
+      MHD at the replanning steps and at every second sensed frame, beside holding still
+      and constant velocity; prediction and planning times; completion, delay and the
+      person's waiting; contacts, contact time and the closest approach (MuJoCo); the
+      planning outcomes (ok, unsafe brakes, escapes, slowed moves, yields); compiles
+      during the episode, the real-time factor, the tracking error, whether it finished,
+      and the fetch and take orders.
     """
     cfg = config or LoopConfig()
     task = ws.task
@@ -372,8 +376,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     steps, fetches = [], []
     tally = _Tally()
     objects_layout = np.asarray(ws.targets, np.float32)
-    bin_pos = {a: np.array([task.person_x + 0.05, (-0.45 if ws.targets[i][1] < 0 else 0.45), 0.0])
-               for i, a in enumerate(ids)}  # fmt: skip
+    bin_pos = {a: person.bin_position(a) for a in ids}
     fetch_rec = None
     position = scene is not None and scene.mode == "position"
     if scene is not None:
@@ -395,7 +398,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         move: (start time, q, qd, goal, object positions, sensed frame, seed); end: when
         it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None."""
         t_s, q1, qd1, goal, objects, k_obs, seed = move
-        times = t_s + waypoint_grid(end - t_s, pcfg, cfg.window_s)
+        # eq. 6's window: within the prediction's horizon, and at least the executed step
+        horizon = max(min(cfg.window_s, k_obs / fps + n_f / fps - t_s), cfg.step_s)
+        times = t_s + waypoint_grid(end - t_s, pcfg, horizon)
         hs, ms, hand = human_obstacle(
             predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects,
             spheres, times - k_obs / fps, ja, jb, u, radii, delivered,
@@ -523,52 +528,70 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 kept = None
                 why = None
                 escape = False
-                if not res.ok:
-                    chk = _verify(res.trajectory, prob, pcfg)
+                # the track executes the spline through the waypoints: check it as executed
+                if yielded is not None:
+                    yielded[0] = q1
+                    if not bool(_executes(track, times, yielded, prob, pcfg).feasible):
+                        yielded = None  # braking to yield fails as executed: the plan runs
+                ran_ok = bool(res.ok) and (
+                    yielded is not None or bool(_executes(track, times, traj, prob, pcfg).feasible)
+                )
+                if not ran_ok and fb is None:  # an ok plan whose spline fails: brake
+                    fb = planner.brake(prob, pcfg)
+                    traj = np.asarray(fb.trajectory, np.float64)
+                    traj[0] = q1
+                if not ran_ok:
+                    plan_q = np.asarray(res.trajectory, np.float64)
+                    plan_q[0] = q1
+                    chk = _executes(track, times, plan_q, prob, pcfg)
                     why = dict(limits=bool(chk.limits_ok), bound=float(chk.max_bound),
                                clearance=float(chk.clearance))  # fmt: skip
                     # the committed motion or the plain min-jerk line, checked against the
-                    # new prediction, may still do
+                    # new prediction (as executed), may still do
                     line = np.asarray(_line(prob, pcfg)[0], np.float64)
                     reaches = warm is not None and np.max(np.abs(warm[-1] - phase["goal"])) < 1e-3
                     for cand in ([warm] if reaches else []) + [line]:
-                        if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible):
+                        if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible) and (
+                            bool(_executes(track, times, cand, prob, pcfg).feasible)
+                        ):
                             kept = cand
                             break
                 if yielded is not None:  # an ok plan, but a swerve: brake, let them pass
                     tally.ok_steps += 1
                     tally.yields += 1
-                    yielded[0] = q1
                     track.commit(times, yielded)
                     tally.delay += dt
                     if fetch_rec is not None:
                         fetch_rec["delay"] += dt
                     phase["end"] = end + dt
-                elif res.ok or kept is not None:
+                elif ran_ok or kept is not None:
                     tally.ok_steps += 1
-                    track.commit(times, traj if res.ok else kept)
+                    track.commit(times, traj if ran_ok else kept)
                 else:
                     tally.delay += dt
                     if fetch_rec is not None:
                         fetch_rec["delay"] += dt
-                    tally.unsafe += int(not bool(fb.safe))
-                    escape = (
-                        not bool(fb.safe)
-                        and why["limits"]
-                        and float(chk.clearance) >= 0
-                        and float(chk.self_clearance) >= 0
-                        and why["bound"] < float(fb.check.max_bound)
-                    )
-                    if escape:  # braking breaks the bound too: take the least risky motion
-                        tally.escapes += 1
-                        traj = np.asarray(res.trajectory, np.float64)
-                        traj[0] = q1
+                    braked = _executes(track, times, traj, prob, pcfg)  # braking as executed
+                    safe = bool(fb.safe) and bool(braked.feasible)
+                    tally.unsafe += int(not safe)
+                    escape = False
+                    if not safe:  # braking breaks the bound too: take a less risky motion,
+                        # the plan, or at half speed (within the limits as executed), or
+                        # the straight line
+                        slow = retimed(times, plan_q, 2.0)(times)  # the plan, half speed
+                        for cand, c_chk in ((plan_q, chk), (slow, None), (line, None)):
+                            c_chk = c_chk or _executes(track, times, cand, prob, pcfg)
+                            if _executable(c_chk) and _less_risky(c_chk, braked):
+                                escape, traj = True, np.asarray(cand, np.float64)
+                                break
+                    tally.escapes += int(escape)
                     track.commit(times, traj)
                     phase["end"] = end + dt
                 phase["planned"] = True
                 step.update(
                     status=int(res.status), bound=float(res.max_bound), plan_ms=tally.plan_ms[-1],
-                    predict_ms=ms, hand=hand, braking=not res.ok and kept is None,
+                    predict_ms=ms, hand=hand, braking=not ran_ok and kept is None,
+                    refused=bool(res.ok) and not ran_ok,
                     kept=kept is not None, escape=escape, duration=float(end - t_s),
                     why=why, start=float(t_s), detour=detour, yielded=yielded is not None,
                 )  # fmt: skip
@@ -693,6 +716,24 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally, waiting=False):
     return plan, end, detour, yielded
 
 
+def _executable(chk) -> bool:
+    """Whether a check (``Verification``) passes everything but the human bound: joint
+    limits, static and self clearance."""
+    return bool(chk.limits_ok) and float(chk.clearance) >= 0 and float(chk.self_clearance) >= 0
+
+
+def _less_risky(plan, brake) -> bool:
+    """Whether a plan's check (``Verification``) is less risky than braking's: a lower
+    worst bound, or, where both start at the same bound (the person already at the
+    robot, where no motion can lower the bound of its first check points), a lower mean
+    bound over the window's check points (the plan moves away, braking stays)."""
+    worst_p, worst_b = float(plan.max_bound), float(brake.max_bound)
+    if worst_p < worst_b - 1e-6:
+        return True
+    mean = lambda v: float(np.mean(np.asarray(v.bound_checks)))  # noqa: E731
+    return worst_p <= worst_b + 1e-6 and mean(plan) < mean(brake)
+
+
 @dataclass
 class _Tally:
     """What an episode counts as it runs: planning outcomes, delay, timings and the ground
@@ -717,8 +758,8 @@ class _Tally:
 def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handover, all_fetched,
              t, wall, n_compiles, n_f, fps, frames) -> Episode:  # fmt: skip
     """The ``Episode`` of a finished run: the executed motion (the committed track, or
-    MuJoCo's ``executed = (q, t)`` at the physics rate) sampled at ``smooth_dt``, and every
-    metric ``run_episode`` documents (``frames``: ``score_frames`` of the episode)."""
+    MuJoCo's ``executed = (q, t)`` at the physics rate) sampled at ``smooth_dt``, and its
+    ``EpisodeMetrics`` (``frames``: ``score_frames`` of the episode)."""
     sample_t = np.arange(0.0, t + 1e-9, cfg.smooth_dt)
     q_ref = track(sample_t)
     if executed is not None:  # the executed motion is MuJoCo's, sampled at smooth_dt
@@ -748,8 +789,13 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         return 100 * float(np.mean(vals)) if vals else float("nan")
 
     pct = lambda x, q: float(np.percentile(x, q)) if len(x) else float("nan")  # noqa: E731
-    m = dict(
-        smoothness=float(metrics.smoothness(q_exec, cfg.smooth_dt)),
+    acc = metrics.acceleration_profile(q_exec, sample_t)  # eq. 12's integrand, as executed
+    n_released = len(handover)
+    m = EpisodeMetrics(
+        smoothness=acc.mean(),
+        accel_integral=acc.integral(),
+        accel_per_delivery=acc.integral() / n_released if n_released else float("nan"),
+        top1_share=acc.top_share(TOP_FRACTION),
         mhd_cm=mhd("mhd"),
         mhd_hold_cm=mhd("mhd_hold"),
         mhd_cv_cm=mhd("mhd_cv"),
@@ -780,24 +826,26 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
         tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),
         finished=bool(person.completion_time() is not None and all_fetched),
-        fetch_order=[int(f["action"]) for f in fetches],
-        person_order=[int(a) for a in person.done_actions],
+        fetch_order=tuple(int(f["action"]) for f in fetches),
+        person_order=tuple(int(a) for a in person.done_actions),
     )
     last = (person.n_frames - 2) / fps
     human = np.stack([person.pose(min(x, last)) for x in sample_t])
     for rec in handover.values():
         rec["grasped_s"] = person.grasp_time(rec["obj"])
-    ep = Episode(metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches, human=human,
-                 deliveries=list(handover.values()), hand_frames=frames)  # fmt: skip
-    ep.contact_times, ep.min_distance = contact_t, dist_t
-    return ep
+    return Episode(
+        metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches,
+        deliveries=list(handover.values()), contact_times=contact_t, min_distance=dist_t,
+        human=human, hand_frames=frames,
+    )  # fmt: skip
 
 
 def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float:
     """Compile everything a step of ``config``'s arm runs, so that no step compiles.
 
     Runs the predictor's online path for every progress state, the planner, braking,
-    ``verify`` and the straight line for the human obstacles the arm plans against (the
+    ``verify`` (of the waypoints, and as executed: of the track's spline through them)
+    and the straight line for the human obstacles the arm plans against (the
     held pose; with ``config.prediction`` and ``config.avoid`` also the prediction's
     mixture), and the flange positions. Returns the seconds it took.
     """
@@ -813,7 +861,10 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
     ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
     A = len(ws.task.ids)
     pred = predictor.predict(obs, np.zeros(A), valid=valid, objects=np.asarray(ws.targets))
-    obstacles = [held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel))]
+    obstacles = [
+        held_pose(obs[-1], config.hold_sigma, ja, jb, u, radii, len(rel)),
+        sensed_pose(pred, ja, jb, u, radii, len(rel), config.hold_sigma),
+    ]
     if config.prediction and config.avoid:
         obstacles.append(spheres(pred, jnp.asarray(rel, jnp.float32), pred.anchor))
     obstacles = [as_seen(hs, config) for hs in obstacles]  # without avoid: weight 0
@@ -828,6 +879,7 @@ def warm_up(ws: Workspace, predictor, config: LoopConfig, spheres=None) -> float
         fb = planner.brake(prob, pcfg)
         _verify(res.trajectory, prob, pcfg)
         _verify(jnp.asarray(np.asarray(_line(prob, pcfg)[0]), jnp.float32), prob, pcfg)
+        _executes(Track(q), rel - dt, np.asarray(res.trajectory, np.float64), prob, pcfg)
         jax.block_until_ready(fb.trajectory)
     n = int(round(dt / config.physics_dt))
     jax.block_until_ready(_flanges(ws.robot, jnp.zeros((n, ws.robot.dof), jnp.float32)))

@@ -6,6 +6,7 @@ and the small tests of the sensed window (gaps, rest, which actions can be under
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import jax
@@ -29,6 +30,7 @@ __all__ = [
     "recent_frames",
     "score_frames",
     "score_hand",
+    "sensed_pose",
     "spheres_fn",
     "synthetic_pose",
 ]
@@ -60,8 +62,9 @@ def human_obstacle(
     positions; the prediction arm (``cfg.prediction``) plans against its mixture at
     ``rel_times`` (T,) s after that frame (``spheres``), unless the task says the person
     can only be waiting (``LoopConfig.task_aware``: nothing in ``delivered`` left to
-    take, and at rest), when it holds the current pose as the no-prediction arm always
-    does (``held_pose``; ``ja, jb, u, radii`` place the skeleton's spheres). Without
+    take, and at rest), when it holds the current pose with its sensing variance as the
+    no-prediction arm always does (``sensed_pose``; ``ja, jb, u, radii`` place the
+    skeleton's spheres). Without
     ``cfg.avoid`` the held pose gets weight 0: the plan sees no one. The record
     (None when a joint was untracked over the whole window) holds the mixture's mean and
     sd, constant velocity and the held pose over the n_f frames (``hand_record``), for the
@@ -92,7 +95,7 @@ def human_obstacle(
     if cfg.prediction and cfg.avoid and not waiting:
         hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
     else:  # no prediction, or nothing the person could take (they wait), or no avoidance
-        hs = held_pose(filled[-1], cfg.hold_sigma, ja, jb, u, radii, T)
+        hs = sensed_pose(pred, ja, jb, u, radii, T, cfg.hold_sigma)
     hs = jax.block_until_ready(as_seen(hs, cfg))
     ms = 1e3 * (time.perf_counter() - t0)
     record = hand_record(pred, filled, k_obs, n_f, fps)
@@ -202,6 +205,34 @@ def held_pose(pose, sigma, ja, jb, u, radii, T):
     pose = np.asarray(pose, np.float64)
     centres = (1 - u[:, None]) * pose[ja] + u[:, None] * pose[jb]
     return _static_human(centres.astype(np.float32), sigma, radii, T)
+
+
+def sensed_pose(pred, ja, jb, u, radii, T, fallback_sigma):
+    """The prediction's current pose (``pred.anchor``, (J, 3)) held still for T waypoints
+    with its sensing variance (``pred.current_var()``, (J, 3); eqs. 8-9 carry it to the
+    spheres as to the prediction's own): the person as the arm without prediction sees
+    them, with the sensing model of the arm with it. A prediction without a sensing model
+    holds the pose with isotropic ``fallback_sigma`` (m)."""
+    var = pred.current_var()
+    if var is None:
+        return held_pose(np.asarray(pred.anchor), fallback_sigma, ja, jb, u, radii, T)
+    return _held_var(pred.anchor, var, jnp.asarray(ja), jnp.asarray(jb), jnp.asarray(u),
+                     jnp.asarray(radii), T)  # fmt: skip
+
+
+@functools.partial(jax.jit, static_argnums=6)
+def _held_var(pose, var, ja, jb, u, radii, T):
+    w = u[:, None].astype(jnp.float32)
+    pose, var = jnp.asarray(pose, jnp.float32), jnp.asarray(var, jnp.float32)
+    centres = (1 - w) * pose[ja] + w * pose[jb]  # (H, 3), eq. 8
+    covs = (1 - w) ** 2 * var[ja] + w**2 * var[jb]  # (H, 3), eq. 9 (diagonal)
+    H = centres.shape[0]
+    return planner.HumanSpheres(
+        weights=jnp.ones(1, jnp.float32),
+        means=jnp.broadcast_to(centres, (1, T, H, 3)),
+        covs=jnp.broadcast_to(covs, (1, T, H, 3)),
+        radii=jnp.asarray(radii, jnp.float32),
+    )
 
 
 _static_human = jax.jit(planner.static_human, static_argnums=3)

@@ -22,10 +22,12 @@ what to do next from what is on the table now:
 - ``behaviour="waving"`` (Table II): while they wait they wave both hands over the table
   in front of them (a 0.5 Hz lateral sweep, +-15 cm, 10-25 cm forward), which covers the
   delivery targets; they make room for the robot: while its flange is within
-  ``room_within`` of a delivery target (horizontally), their hands settle back to rest.
+  ``room_within`` of a delivery target (horizontally), their hands settle back to rest;
+- every idle person makes a little room while the gripper is over the targets: their
+  resting hands settle ``room_back`` towards them.
 
-Once an action starts, its whole motion is committed (reach, grasp, carry back); the
-object travels with the hand from the grasp on and leaves the table when the action ends.
+Once an action starts, its whole motion is committed (reach, grasp, carry to the bin,
+return); the object travels with the hand from the grasp until it is let go over the bin.
 Motion is generated at the sensor rate (15 Hz) and interpolated linearly in between, so
 MuJoCo can query the true pose at its physics rate.
 """
@@ -65,6 +67,12 @@ class SimulatedPerson:
         safe delivery: the robot with prediction stalled 20-37 cm from its destination
         for the rest of the episode (120 s), and the one that ignored the person touched
         them 3 times per episode.
+      room_back: while the flange is within ``room_within`` of a delivery target, an idle
+        person's hands also settle this far back from their rest positions (towards
+        them), m: people give a robot that comes to deliver a little room. With the
+        delivery at the table, the resting hands of some subjects (a tall person, rest
+        postures 5 cm forward) lay 13 cm from the tool over the near row, and the robot
+        that had delivered there could not leave within the bound.
     """
 
     def __init__(
@@ -78,6 +86,7 @@ class SimulatedPerson:
         block_height: float = 0.2,
         block_within: float = 0.30,
         room_within: float = 0.35,
+        room_back: float = 0.08,
     ):
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS}, got {behaviour!r}.")
@@ -97,13 +106,17 @@ class SimulatedPerson:
         self.rest = synthetic.rest_positions(subject, task)
         self.block_height, self.block_within = float(block_height), float(block_within)
         self.room_within = float(room_within)
-        self._room = False  # the robot is over the targets: the waving person rests
+        if not room_back >= 0:
+            raise ValueError(f"room_back must be >= 0 m, got {room_back}.")
+        self.room_back = float(room_back)
+        self._room = False  # the robot is over the targets: the person makes room
+        self._idle_room = False  # whether the current idle motion makes room
         self._rng = np.random.default_rng(seed)
         self._wait_frames = max(1, int(round(wait_s * self.fps)))
         self._hands = {"right": [], "left": []}
         self._labels: list[int] = []
         self._poses = np.zeros((0, 10, 3))
-        self._events: list[tuple[int, str, int]] = []  # (frame, "grasp" | "done", object id)
+        self._events: list[tuple[int, str, int]] = []  # (frame, "grasp"|"drop"|"done", id)
         self.done_actions: list[int] = []
         """Object ids taken so far, in order."""
         self.waiting_s = 0.0
@@ -225,10 +238,18 @@ class SimulatedPerson:
         # back to rest (if the hand is elsewhere, after waving) and sway there
         kk = self._idle_k + np.arange(n)
         w = np.clip((kk + 1) / (0.6 * self.fps), 0, 1)[:, None]
+        back = np.array([self.room_back if self._room else 0.0, 0.0, 0.0])
+        if self._room != self._idle_room:  # the gripper came or went: settle anew
+            self._idle_room = self._room
+            if self._idle_k > 0:
+                self._idle_start = {s: np.asarray(h[-1]) for s, h in self._hands.items()}
+                self._idle_k, kk = 0, np.arange(n)
+                w = np.clip((kk + 1) / (0.6 * self.fps), 0, 1)[:, None]
         out = {}
         for side in ("right", "left"):
             start = self._idle_start[side]
-            goal = self.rest[side] + synthetic.sway(kk, self._idle_phase[side], fps=self.fps)
+            rest = self.rest[side] + back
+            goal = rest + synthetic.sway(kk, self._idle_phase[side], fps=self.fps)
             out[side] = (start + w * (goal - start)).tolist()
         self._idle_k += n
         self._append(out["right"], out["left"], -1)
@@ -247,7 +268,7 @@ class SimulatedPerson:
     def _take(self, obj, lead_in=True, via=None):
         a = self.ids.index(obj)
         target = self.targets[a] + np.array([0.0, 0.0, 0.03])
-        side, hand, other, (reach, grasp, carry) = synthetic.action_motion(
+        side, hand, other, (reach, grasp, carry, drop) = synthetic.action_motion(
             self._rng, self.subject, self.task, self.rest, target, lead_in=lead_in,
             reach_via=via,
         )  # fmt: skip
@@ -256,8 +277,9 @@ class SimulatedPerson:
         self._idle_k = 0
         k0 = self._append(list(right), list(left), a)
         self._events.append((k0 + carry, "grasp", obj))
+        self._events.append((k0 + drop, "drop", obj))
         self._events.append((k0 + len(hand), "done", obj))
-        self._carry[obj] = (k0 + carry, k0 + len(hand), side)
+        self._carry[obj] = (k0 + carry, k0 + drop, side)
         self.done_actions.append(obj)  # decided: the next decision follows this motion
 
     # ---- queries at any time ------------------------------------------------------------
@@ -317,8 +339,18 @@ class SimulatedPerson:
         return out
 
     def taken(self, t: float) -> set[int]:
-        """Objects whose Take action has ended by time t (they have left the table)."""
-        return {obj for k, kind, obj in self._events if kind == "done" and k <= t * self.fps}
+        """Objects the person has let go of by time t: in their bin (``bin_position``), or,
+        without bins, back at rest when the Take action ended (off the table)."""
+        return {obj for k, kind, obj in self._events if kind == "drop" and k <= t * self.fps}
+
+    def bin_position(self, obj: int) -> np.ndarray:
+        """(3,) where object ``obj`` rests once taken, m: its bin, or (without bins) beside
+        the person, off the table."""
+        target = self.targets[self.ids.index(obj)]
+        at = synthetic.bin_position(self.task, target)
+        if at is None:
+            at = np.array([self.task.person_x + 0.05, -0.45 if target[1] < 0 else 0.45, 0.0])
+        return at
 
     def moving_hand(self, k: int, n_f: int) -> int | None:
         """Joint index of the hand that moves most over frames [k, k + n_f], or None when

@@ -2,7 +2,8 @@
      the published kinematics (DESIGN.md 6): torso at (-0.086875, 0, 0.37743) from
      base_link; shoulder_pan at (0.119525, 0, 0.34858) on the torso; the next joints along
      x by 0.117 (z +0.06), 0.219, 0.133, 0.197, 0.1245, 0.1385; gripper at 0.16645.
-     Axes z, y, x, y, x, y, x. Capsule collision geometry.
+     Axes z, y, x, y, x, y, x. Capsule collision geometry; the gripper frame carries a
+     tool capsule (fingers and a carried object: 7 cm along x, radius 4.5 cm).
      Velocity and acceleration limits, in joint order shoulder_pan, shoulder_lift,
      upperarm_roll, elbow_flex, forearm_roll, wrist_flex, wrist_roll, are the MoveIt planning
      limits of fetch_moveit_config/config/joint_limits.yaml (ZebraDevs/fetch_ros; DESIGN.md 6):
@@ -44,7 +45,10 @@
                     <body name="wrist_roll" pos="0.1385 0 0">
                       <joint name="wrist_roll" type="hinge" axis="1 0 0" range="-6.2832 6.2832"/>
                       <geom name="wrist_roll_geom" fromto="0 0 0 0.12 0 0" size="0.045"/>
-                      <body name="gripper" pos="0.16645 0 0"/>
+                      <body name="gripper" pos="0.16645 0 0">
+                        <!-- the fingers and a carried object, as one capsule along the tool axis -->
+                        <geom name="tool_geom" fromto="0 0 0 0.07 0 0" size="0.045" rgba="0.35 0.35 0.4 1"/>
+                      </body>
                     </body>
                   </body>
                 </body>

@@ -1,6 +1,8 @@
 <!-- KUKA LBR iiwa 14 R820, authored for iamp-jax from the published kinematics
      (DESIGN.md 6): joint frames on the axes, J2 at z 0.36, J4 +0.42, J6 +0.40, flange
-     +0.126 past J7; axes z, y, z, -y, z, y, z. Capsule collision geometry. -->
+     +0.126 past J7; axes z, y, z, -y, z, y, z. Capsule collision geometry; the flange
+     carries a tool capsule (a gripper and the object it holds: 7 cm along the tool axis,
+     radius 4.5 cm, so its tip is 11.5 cm past the flange). -->
 <mujoco model="iiwa14">
   <compiler angle="degree" autolimits="true"/>
   <custom>
@@ -34,7 +36,10 @@
                   <body name="link7" pos="0 0 0">
                     <joint name="a7" type="hinge" axis="0 0 1" range="-175 175"/>
                     <geom name="link7_geom" fromto="0 0 0.03 0 0 0.10" size="0.05"/>
-                    <body name="flange" pos="0 0 0.126"/>
+                    <body name="flange" pos="0 0 0.126">
+                      <!-- the gripper and a carried object, as one capsule along the tool axis -->
+                      <geom name="tool_geom" fromto="0 0 0 0 0 0.07" size="0.045" rgba="0.35 0.35 0.4 1"/>
+                    </body>
                   </body>
                 </body>
               </body>
