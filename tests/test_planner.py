@@ -601,3 +601,17 @@ def test_executed_check_errors(problem, result):
     ok = _linear_pieces(result.trajectory, problem.times)
     with pytest.raises(ValueError, match="substeps >= 1"):
         _verify(result.trajectory, problem, dataclasses.replace(CFG, substeps=0), executed=ok)
+
+
+def test_end_accelerations_are_the_parabolas():
+    """At both ends ``derivatives`` gives the acceleration of the parabola that meets the
+    given velocity (the motion from rest or to rest), exact on a parabola."""
+    h, a = 0.1, 3.0
+    t = np.arange(6) * h
+    q = (0.5 * a * t**2)[:, None]  # from rest at constant acceleration a
+    _, acc = iamp.planner.derivatives(jnp.asarray(q), jnp.asarray(t), jnp.zeros(1))
+    np.testing.assert_allclose(np.asarray(acc)[:-1, 0], a, rtol=1e-5)
+    q_stop = q[::-1] - q[-1]  # the same parabola backwards, coming to rest
+    v0 = jnp.asarray([-a * t[-1]])
+    _, acc = iamp.planner.derivatives(jnp.asarray(q_stop), jnp.asarray(t), v0)
+    np.testing.assert_allclose(np.asarray(acc)[1:, 0], a, rtol=1e-4)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from iamp_jax import metrics, sim, task
-from iamp_jax.human import synthetic
+from iamp_jax.human import KINECT_UPPER_10, synthetic
 
 TASK = synthetic.TableTaskConfig()
 
@@ -47,6 +47,15 @@ def test_person_carries_the_object_and_it_leaves_the_table():
     assert 0 not in p.held_objects(grasp - 0.1)
     assert 0 in p.held_objects(grasp + 0.1)
     assert 0 in p.taken(19.9)
+    # the take carries the object sideways to the bin on its side and lets go over it
+    drop = [k for k, kind, obj in p._events if kind == "drop" and obj == 0][0] / p.fps
+    assert grasp < drop and 0 in p.held_objects(drop - 0.1) and 0 not in p.held_objects(drop)
+    assert 0 in p.taken(drop) and 0 not in p.taken(drop - 0.1)
+    at_bin = p.held_objects(drop - 0.1)[0]
+    bin_at = p.bin_position(0)
+    assert np.linalg.norm(at_bin[:2] - bin_at[:2]) < 0.05
+    target_y = p.targets[0][1]
+    assert np.sign(bin_at[1]) == np.sign(target_y) and abs(bin_at[1]) > abs(target_y) + 0.15
 
 
 def test_blocking_person_reaches_while_the_robot_delivers():
@@ -85,6 +94,8 @@ def test_bad_blocking_settings_and_arms_are_refused():
         sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, block_within=0)
     with pytest.raises(ValueError, match="room_within must be > 0"):
         sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, room_within=-1)
+    with pytest.raises(ValueError, match="room_back must be >= 0"):
+        sim.SimulatedPerson(TASK, synthetic.draw_subject(TASK), TASK.task_order, room_back=-0.1)
     with pytest.raises(ValueError, match="arm must be 'pred', 'nopred' or 'blind'"):
         sim.arm_loop(sim.LoopConfig(), "none")
     loop = sim.arm_loop(sim.LoopConfig(), "blind")
@@ -178,6 +189,21 @@ def test_workspace_poses_reach_their_targets():
     ws = sim.workspace(TASK, "iiwa14")
     flange = np.stack([np.asarray(ws.robot.flange(q))[:3, 3] for q in ws.q_place])
     np.testing.assert_allclose(flange, ws.targets + [0, 0, ws.place_height], atol=2e-3)
+    # picks and places at the table: the tool points down (within the tilt that keeps the
+    # wrist out of the shoulder's reach), so the tool capsule hangs 11.5 cm below the
+    # flange, with every robot sphere above the table
+    moving = np.asarray(ws.robot.sphere_moving)
+    for q in np.concatenate([ws.q_pick, ws.q_place]):
+        F = np.asarray(ws.robot.flange(q))
+        assert F[2, 2] < -np.cos(np.deg2rad(31))
+        S = np.asarray(ws.robot.spheres(q))[moving]
+        assert np.min(S[:, 2] - S[:, 3]) > 0.005
+    # the shortest place-to-next-pickup move, as the loop times it: elbow-up poses, not
+    # flipped branches of the arm
+    from iamp_jax.sim._timing import nominal_duration
+
+    hops = [nominal_duration(ws, a, b, 1.0) for a in ws.q_place for b in ws.q_pick]
+    assert max(hops) < 5.0
     with pytest.raises(ValueError, match="robot must be one of"):
         sim.workspace(TASK, "ur5")
 
@@ -516,3 +542,30 @@ def test_the_arm_does_not_yield_to_a_person_who_waits_for_it():
     assert detour > cfg.detour_ratio and yielded is not None  # it yields to a passer-by
     *_, detour, yielded = _detour_rule(*args, waiting=True)
     assert detour > cfg.detour_ratio and yielded is None  # but not to a waiting person
+
+
+def test_the_held_pose_takes_the_predictions_sensing_variance():
+    """The arm without prediction (and a waiting person) is held with the sensing variance
+    of the current pose, carried to the spheres by eqs. 8-9 as the prediction's are."""
+    from iamp_jax.predict import HumanPrediction
+    from iamp_jax.sim._obstacle import sensed_pose
+
+    J, A, n_f = KINECT_UPPER_10.n_joints, 2, 3
+    rng = np.random.default_rng(0)
+    anchor = rng.normal(size=(J, 3)).astype(np.float32)
+    sensing = rng.uniform(1e-5, 4e-4, (J, 3)).astype(np.float32)
+    pred = HumanPrediction(
+        action_proba=np.full(A, 0.5, np.float32), next_action_proba=np.full(A, 0.5, np.float32),
+        mean=np.zeros((A, n_f, J, 3), np.float32), var=np.ones((A, n_f, J, 3), np.float32),
+        anchor=anchor, anchor_age=np.float32(0.0), sensing_var=sensing,
+    )  # fmt: skip
+    ja, jb, u, radii = (np.asarray(x) for x in KINECT_UPPER_10.sphere_weights())
+    hs = sensed_pose(pred, ja, jb, u, radii, 5, 0.03)
+    w = u[:, None]
+    np.testing.assert_allclose(hs.means[0, 3], (1 - w) * anchor[ja] + w * anchor[jb], atol=1e-6)
+    cov = (1 - w) ** 2 * sensing[ja] + w**2 * sensing[jb]
+    np.testing.assert_allclose(hs.covs[0, 4], cov, rtol=1e-5)
+    assert hs.means.shape == (1, 5, len(radii), 3) and float(hs.weights.sum()) == 1.0
+    # without a sensor model: the documented isotropic fallback
+    bare = sensed_pose(dataclasses.replace(pred, sensing_var=None), ja, jb, u, radii, 5, 0.03)
+    np.testing.assert_allclose(bare.covs[0, 0], 0.03**2, rtol=1e-5)

@@ -315,3 +315,36 @@ def test_docstring_examples():
 
     res = doctest.testmod(synthetic, optionflags=doctest.ELLIPSIS)
     assert res.attempted > 0 and res.failed == 0
+
+
+def test_bins_take_the_object_sideways_and_are_validated():
+    cfg = synthetic.TableTaskConfig()
+    for target in synthetic.arrangement_positions(cfg):
+        b = synthetic.bin_position(cfg, target)
+        assert b.shape == (3,) and np.sign(b[1]) == np.sign(target[1])
+        assert abs(b[1]) - abs(target[1]) >= 0.2 - 1e-9  # across the lanes beside the row
+    assert synthetic.bin_position(synthetic.TableTaskConfig.narrow(), [0.5, 0.1, 0.0]) is None
+    with pytest.raises(ValueError, match="bins must be None or"):
+        synthetic.TableTaskConfig(bins=((0.5, 0.4, 0.0), (0.5, -0.4, 0.0)))
+    with pytest.raises(ValueError, match="bins must be None or"):
+        synthetic.TableTaskConfig(bins=((0.5, 0.4, 0.0),))
+
+
+def test_a_take_keeps_the_reach_speed_on_its_way_to_the_bin():
+    # the carry to the bin and the return last in proportion to their length: the peak
+    # hand speed of each move stays near the reach's
+    cfg = synthetic.TableTaskConfig(curvature=(0.0, 0.0), hesitation=(0.0, 0.0))
+    subj = synthetic.draw_subject(cfg, seed=3)
+    rest = synthetic.rest_positions(subj, cfg)
+    target = synthetic.arrangement_positions(cfg)[0] + [0.0, 0.0, 0.03]
+    rng = np.random.default_rng(0)
+    side, hand, _, (reach, grasp, carry, drop) = synthetic.action_motion(
+        rng, subj, cfg, rest, target
+    )
+    assert 0 < reach < grasp < carry < drop < len(hand)
+    np.testing.assert_allclose(
+        hand[drop - 1, :2], synthetic.bin_position(cfg, target)[:2], atol=0.01
+    )
+    v = np.linalg.norm(np.diff(hand, axis=0), axis=1) * cfg.fps
+    peaks = [v[reach:grasp].max(), v[carry:drop].max(), v[drop:].max()]
+    assert max(peaks) < 1.6 * peaks[0], peaks
