@@ -168,8 +168,12 @@ def _reproduce(args) -> int:
             return 2
         rows = [r for r in rows if r.name in args.rows]
     cfg = sim.ReproduceConfig.quick() if args.quick else sim.ReproduceConfig()
-    if args.seeds:
-        cfg = dataclasses.replace(cfg, seeds=args.seeds)
+    if args.seeds is not None:
+        try:
+            cfg = dataclasses.replace(cfg, seeds=args.seeds)
+        except ValueError as e:
+            print(f"--seeds: {e}", file=sys.stderr)
+            return 2
     if args.position:
         cfg = dataclasses.replace(cfg, execution="position")
     if args.no_blind:

@@ -102,6 +102,12 @@ class ReproduceConfig:
 
     def __post_init__(self):
         if (
+            isinstance(self.seeds, bool)
+            or not isinstance(self.seeds, (int, np.integer))
+            or (self.seeds < 1)
+        ):
+            raise ValueError(f"seeds must be an int >= 1 (seeds per row), got {self.seeds!r}.")
+        if (
             isinstance(self.first_seed, bool)
             or not isinstance(self.first_seed, (int, np.integer))
             or self.first_seed < 0

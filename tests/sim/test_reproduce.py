@@ -217,3 +217,8 @@ def test_cli_first_seed_parses_and_refuses_a_negative_seed(monkeypatch, capsys):
     monkeypatch.setattr(sim, "reproduce", lambda rows, cfg: seen.append(cfg) or [])
     assert cli.main(["reproduce", "table1", "--quick", "--seeds", "2", "--first-seed", "7"]) == 0
     assert seen[0].seed_list == (7, 8)
+    # --seeds 0 is refused, not silently ignored
+    assert cli.main(["reproduce", "table1", "--seeds", "0"]) == 2
+    assert "--seeds: seeds must be an int >= 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="seeds must be an int >= 1"):
+        sim.ReproduceConfig(seeds=0)
