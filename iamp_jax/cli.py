@@ -168,21 +168,19 @@ def _reproduce(args) -> int:
             return 2
         rows = [r for r in rows if r.name in args.rows]
     cfg = sim.ReproduceConfig.quick() if args.quick else sim.ReproduceConfig()
-    if args.seeds is not None:
-        try:
-            cfg = dataclasses.replace(cfg, seeds=args.seeds)
-        except ValueError as e:
-            print(f"--seeds: {e}", file=sys.stderr)
-            return 2
     if args.position:
         cfg = dataclasses.replace(cfg, execution="position")
     if args.no_blind:
         cfg = dataclasses.replace(cfg, blind=False)
-    if args.first_seed is not None:
+    # the validated overrides: ReproduceConfig's message, named by the flag
+    for flag, field, value in (("--seeds", "seeds", args.seeds),
+                               ("--first-seed", "first_seed", args.first_seed)):  # fmt: skip
+        if value is None:
+            continue
         try:
-            cfg = dataclasses.replace(cfg, first_seed=args.first_seed)
+            cfg = dataclasses.replace(cfg, **{field: value})
         except ValueError as e:
-            print(f"--first-seed: {e}", file=sys.stderr)
+            print(f"{flag}: {e}", file=sys.stderr)
             return 2
     out = sim.reproduce(rows, cfg)
     print(sim.format_table(out))
