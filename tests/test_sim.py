@@ -310,12 +310,25 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert m.mhd_frames_cm == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
     # start_after_dwell: the move after a release starts when the release dwell ends,
     # between replanning ticks, not at the next tick
+    # (or at once, where holding the release broke the bound: the dwell was cut)
     grasp_s = sim.LoopConfig().grasp_s
     starts = np.array([s["start"] for s in planned])
     released = [d["released_s"] for d in ep.deliveries]
     assert released
+    cuts = [s["t"] + 0.5 for s in ep.steps if s.get("dwell") and not s["dwell"]["ok"]]
     for r in released:
-        assert np.min(np.abs(starts - (r + grasp_s))) < 0.011, (r, starts)
+        left = np.min(np.abs(starts - (r + grasp_s)))
+        assert left < 0.011 or any(r < c < r + grasp_s for c in cuts), (r, starts, cuts)
+    # the re-checks where the loop does not plan: a move's last second (its committed
+    # track checked against the new prediction; replanned where it fails) and the dwells
+    rechecked = [s for s in ep.steps if s.get("recheck")]
+    assert rechecked and any(s.get("dwell") for s in ep.steps)
+    for s in rechecked:
+        assert s["hand"] is not None and s["what"] in ("pick", "place", "home")
+        assert (s["status"] is None) == s["recheck"]["ok"], s  # a failed one replans
+    for s in ep.steps:
+        if s.get("dwell") and not s["dwell"]["ok"]:  # a cut dwell: the next move plans now
+            assert s["status"] is not None and s["start"] == pytest.approx(s["t"] + 0.5), s
     # the person takes an object only once the gripper has let go and moved clear_m away
     taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
     assert taken, ep.deliveries

@@ -22,7 +22,10 @@ start of step k (time t):
    The track executes the C^2 spline through the waypoints (``Track``), so a plan is
    committed only if ``verify`` passes that spline too (``executed``); an ok plan whose
    spline fails is treated as not ok, and braking, checked the same way, counts as
-   unsafe when its spline fails.
+   unsafe when its spline fails. Where the loop does not plan (a move's last second, a
+   dwell), it re-checks what the robot will do against the new prediction
+   (``LoopConfig.recheck``): the committed track as executed, replanned when it breaks
+   the bound; the held pose of a dwell, which ends at once when it does.
 4. **Execute** [t, t + step_s] by kinematic playback of the committed track (the spline
    ``verify`` checked as executed), or, with a scene built with ``mode="position"``,
    by MuJoCo's position actuators tracking it (gravity compensated), while MuJoCo gives
@@ -73,6 +76,10 @@ from ._track import Track
 from ._workspace import Workspace
 
 __all__ = ["LoopConfig", "Episode", "run_episode", "warm_up"]
+
+RECHECK_MIN_S = 0.1
+"""s: a move whose committed track ends sooner than this after the next step's start is
+not re-checked in its last second (the dwell's re-check takes over at arrival)."""
 
 _plan = jax.jit(planner.plan, static_argnames="config")
 _verify = jax.jit(planner.verify, static_argnames="config")
@@ -202,6 +209,16 @@ class LoopConfig:
     collisions with the robot arm")."""
     grasp_s: float = 0.5
     """Dwell at pick and at place, s."""
+    recheck: bool = True
+    """Re-check the committed motion against every new prediction where the loop used
+    not to plan: in a move's last second (shorter than two steps, so not replanned), the
+    committed track is checked as executed (``verify`` of the spline through its own
+    samples, which is then committed, so the executed motion is the checked one) and
+    replanned, from its state then, when it breaks the bound; in a dwell (grasp,
+    release), holding the pose is checked over the window, and where it breaks the bound
+    the dwell ends at once and the next move is planned (a person crossing the target
+    meets a robot that leaves, not one that holds). False: the earlier loop, which never
+    looked in those moments."""
     start_after_dwell: bool = True
     """A move starts as soon as the dwell before it ends (planned one step ahead, from the
     pose the robot holds), not at the next replanning tick after it: the robot no longer
@@ -392,11 +409,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         robot_counts = np.array([1 if a in fetched else 0 for a in ids])
         return tuple(int(x) for x in np.concatenate([human, robot_counts]))
 
-    def solve(move, end, warm_path):
-        """Predict at the move's waypoint times and plan it from its start state.
+    def predict(move, end, warm_path):
+        """The person at the move's waypoint times, as its planning problem.
 
         move: (start time, q, qd, goal, object positions, sensed frame, seed); end: when
-        it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None."""
+        it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None. Returns
+        (times, problem, warm start, prediction ms, hand record)."""
         t_s, q1, qd1, goal, objects, k_obs, seed = move
         # eq. 6's window: within the prediction's horizon, and at least the executed step
         horizon = max(min(cfg.window_s, k_obs / fps + n_f / fps - t_s), cfg.step_s)
@@ -410,9 +428,24 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
             robot, q1, goal, times=times - t_s, qd_start=qd1, boxes=ws.boxes, human=hs,
             delta=cfg.delta, seed=seed, warm=warm, weights=cfg.weights,
         )  # fmt: skip
+        return times, prob, warm, ms, hand
+
+    def solve(move, end, warm_path):
+        """``predict``, then plan the move from its start state: (times, problem, plan,
+        warm start, prediction ms, hand record, planning ms)."""
+        times, prob, warm, ms, hand = predict(move, end, warm_path)
         t0 = time.perf_counter()
         res = jax.block_until_ready(_plan(prob, config=pcfg))
         return times, prob, res, warm, ms, hand, 1e3 * (time.perf_counter() - t0)
+
+    def holds(q, t_s, objects, seed):
+        """Whether holding ``q`` from ``t_s`` on keeps the bound against the latest
+        prediction (a dwell's re-check): ``_executes`` of the held pose over the window."""
+        move = (t_s, q, np.zeros_like(q), q, objects, k_sensed, seed)
+        times, prob, warm, ms, hand = predict(move, t_s + cfg.min_move_s, None)
+        path = np.broadcast_to(np.asarray(q, np.float64), (len(times), q.size))
+        chk = _executes(track, times, path, prob, pcfg)
+        return bool(chk.feasible), float(chk.max_bound), ms, hand
 
     def object_positions(at, q_at=None):
         pos = np.asarray(ws.pickups, np.float64).copy()
@@ -427,8 +460,14 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 pos[i] = ws.targets[i]
         return pos
 
+    def objects_now():
+        if cfg.objects == "layout":
+            return objects_layout
+        return np.asarray(object_positions(t), np.float32)
+
     while t < cfg.max_time_s:
         t_next = t + dt
+        dwell_check = None  # this step's re-check of a dwell (``LoopConfig.recheck``)
         # ---- decide what the robot does from t_next on ------------------------------
         while True:
             if phase is None:
@@ -487,23 +526,49 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     move_from = phase["until"]
                     phase = None
                     continue
+                if cfg.recheck and k_sensed >= 0 and dwell_check is None:
+                    # the held pose against the latest prediction: where holding breaks
+                    # the bound, the dwell ends now and the next move is planned at once
+                    ok, bound, ms, hand = holds(track(t_next), t_next, objects_now(), len(steps))
+                    dwell_check = dict(ok=ok, bound=bound, what=phase["what"])
+                    tally.pred_ms.append(ms)
+                    if not ok:
+                        tally.dwells_cut += 1
+                        phase["until"] = t_next
+                        continue
                 break
         # ---- sense, predict and plan the move ------------------------------------------
         step = dict(t=t, status=None, what=None if phase is None else phase.get("what"))
+        if dwell_check is not None:
+            step["dwell"] = dwell_check
         if phase is not None and phase["kind"] == "move" and k_sensed >= 0:
             t_s = t_next if phase["planned"] else max(t_next, phase["start"])  # plan start
             q1 = track(t_s)
             qd1 = track.velocity(t_s) if phase["planned"] else np.zeros_like(q1)
             remaining = phase["end"] - t_s
-            if not phase["planned"] or remaining >= 2 * dt:
+            objects = objects_now()
+            recheck = None
+            if (
+                cfg.recheck and phase["planned"] and remaining < 2 * dt
+                and track.end - t_s >= RECHECK_MIN_S
+            ):  # fmt: skip
+                # the last second: the committed motion against the latest prediction,
+                # re-committed as checked (the spline through its own samples), or replanned
+                move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
+                times, prob, warm, ms, hand = predict(move, track.end, track)
+                tally.pred_ms.append(ms)
+                chk = _executes(track, times, warm, prob, pcfg)
+                recheck = dict(ok=bool(chk.feasible), bound=float(chk.max_bound))
+                if recheck["ok"]:
+                    track.commit(times, warm)
+                else:
+                    tally.rechecks_failed += 1
+                step.update(recheck=recheck, hand=hand, predict_ms=ms)
+            if not phase["planned"] or remaining >= 2 * dt or (recheck and not recheck["ok"]):
                 at_rest = not np.any(np.abs(qd1) > 1e-6)
                 floor = cfg.min_move_s if at_rest else 2 * dt
                 end = max(phase["end"], t_s + nominal_duration(ws, q1, phase["goal"], floor))
                 phase["end"] = end
-                objects = (
-                    objects_layout if cfg.objects == "layout"
-                    else np.asarray(object_positions(t), np.float32)
-                )  # fmt: skip
                 move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
                 times, prob, res, warm, ms, hand, p_ms = solve(
                     move, end, track if phase["planned"] else None
@@ -745,6 +810,8 @@ class _Tally:
     escapes: int = 0
     slowed: int = 0
     yields: int = 0
+    dwells_cut: int = 0
+    rechecks_failed: int = 0
     delay: float = 0.0
     """s, the steps that waited or yielded."""
     plan_ms: list = field(default_factory=list)
