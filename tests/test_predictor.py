@@ -60,11 +60,24 @@ def test_available_actions_condition_the_mixture_without_recompiling(sequential)
     finally:
         jax.monitoring.unregister_event_duration_listener(listener)
     assert "/jax/core/compile/backend_compile_duration" not in events  # the mask is traced
-    table = np.asarray(pred.next_tables_[pred._serve([0, 0, 0, 0])[0]])
+    key = pred._serve([0, 0, 0, 0])[0]
+    table = np.asarray(pred.next_tables_[key])
+    seen = np.zeros(4, bool)
+    seen[np.asarray(pred.models_[key].class_index)] = True
+    assert seen.any() and not seen.all()  # 0 -> 1 -> 2 -> 3: state 0000 sees action 0 only
+    full_p = np.asarray(full.action_proba)
     for m, part in zip(masks, parts):
-        p = np.asarray(full.action_proba) * np.array(m)
-        np.testing.assert_allclose(part.action_proba, p / p.sum(), rtol=1e-4, atol=1e-7)
-        assert np.all(np.asarray(part.action_proba)[~np.array(m)] == 0)
+        m = np.array(m)
+        got = np.asarray(part.action_proba)
+        catch = np.where(seen, 0.0, full_p)  # the catch-all keeps its weight
+        kept = np.where(m & seen, full_p, 0.0)
+        cond = kept / kept.sum() if kept.sum() > 0 else m / m.sum()
+        np.testing.assert_allclose(got, catch + (1 - catch.sum()) * cond, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(got.sum(), 1.0, rtol=1e-5)
+        assert np.all(got[~m & seen] == 0)  # no weight on a seen action the task forbids
+        assert np.all(got[~seen] >= full_p[~seen] * (1 - 1e-5))  # the catch-all keeps its own
+        if (m & seen).any():  # and gains nothing while a seen action is available
+            np.testing.assert_allclose(got[~seen], full_p[~seen], rtol=1e-5)
         nxt = np.asarray(part.action_proba) @ table  # eq. 1 follows the conditioned weights
         np.testing.assert_allclose(part.next_action_proba, nxt, rtol=1e-4, atol=1e-7)
         np.testing.assert_array_equal(part.mean, full.mean)  # the motion models are untouched

@@ -51,6 +51,11 @@ def test_person_carries_the_object_and_it_leaves_the_table():
     drop = [k for k, kind, obj in p._events if kind == "drop" and obj == 0][0] / p.fps
     assert grasp < drop and 0 in p.held_objects(drop - 0.1) and 0 not in p.held_objects(drop)
     assert 0 in p.taken(drop) and 0 not in p.taken(drop - 0.1)
+    # the take ends at rest, at its "done" frame: what the rest test looks back to
+    done = [k for k, kind, obj in p._events if kind == "done" and obj == 0][0]
+    assert p.last_done_frame(done - 1) == -1 and p.last_done_frame(done) == done
+    assert p.last_done_frame(p.n_frames - 2) == done
+    assert p.progress((done - 1) / p.fps)[0] == 0 and p.progress(done / p.fps)[0] == 1
     at_bin = p.held_objects(drop - 0.1)[0]
     bin_at = p.bin_position(0)
     assert np.linalg.norm(at_bin[:2] - bin_at[:2]) < 0.05
@@ -329,6 +334,8 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     for s in ep.steps:
         if s.get("dwell") and not s["dwell"]["ok"]:  # a cut dwell: the next move plans now
             assert s["status"] is not None and s["start"] == pytest.approx(s["t"] + 0.5), s
+    assert ep.metrics.rechecks_failed == sum(not s["recheck"]["ok"] for s in rechecked)
+    assert ep.metrics.dwells_cut == len(cuts)
     # the person takes an object only once the gripper has let go and moved clear_m away
     taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
     assert taken, ep.deliveries
@@ -483,6 +490,23 @@ def test_task_aware_availability_and_rest():
     assert available_actions(ids, set(), [0, 0, 0, 0]).tolist() == [False] * 4
     assert available_actions(ids, {0, 2}, [0, 0, 0, 0]).tolist() == [True, False, True, False]
     assert available_actions(ids, {0, 2}, [1, 0, 0, 0]).tolist() == [False, False, True, False]
+    # the task order: 2x2's (1,5)->(2,6) and 2x4's (0,4)->(1,5)->(2,6)->(3,7); an object
+    # delivered early cannot be taken before its group's turn
+    sc = sim.scenario("2x2")
+    ids, order = sc.task.ids, sc.task_order  # (1, 2, 5, 6)
+    avail = lambda d, p: available_actions(ids, d, p, order).tolist()  # noqa: E731
+    assert avail({1, 2}, [0, 0, 0, 0]) == [True, False, False, False]
+    assert available_actions(ids, {1, 2}, [0, 0, 0, 0]).tolist() == [True, True, False, False]
+    assert avail({1, 2}, [1, 0, 0, 0]) == [False, False, False, False]  # 5 before 2
+    assert avail({1, 2, 5}, [1, 0, 1, 0]) == [False, True, False, False]
+    assert avail({1, 2, 5, 6}, [1, 0, 1, 0]) == [False, True, False, True]
+    sc = sim.scenario("2x4")
+    ids, order = sc.task.ids, sc.task_order
+    every = set(ids)
+    assert avail(every, [0] * 8) == [a in (0, 4) for a in ids]
+    assert avail(every, [1, 0, 0, 0, 1, 0, 0, 0]) == [a in (1, 5) for a in ids]
+    assert avail({0, 1, 4, 2, 3}, [1, 1, 0, 0, 1, 1, 0, 0]) == [a == 2 for a in ids]
+    assert avail(every, [1] * 8) == [False] * 8
     cfg = sim.LoopConfig()
     n = int(round(cfg.rest_s * 15))  # the window at the sensor's 15 Hz
     for seed in range(20):

@@ -231,11 +231,15 @@ def _online(
     n_unseen = A - jnp.sum(seen)
     w_unseen = jnp.where(n_unseen > 0, cal.unseen_weight, 0.0)
     proba = jnp.where(seen, proba * (1 - w_unseen), w_unseen / jnp.maximum(n_unseen, 1))
-    # conditioned on the current action being available (even split if none had weight)
-    kept = jnp.where(available, proba, 0.0)
+    # conditioned on the current action being available: the seen actions' weight goes
+    # to the available ones among them (an even split over the available actions if none
+    # had weight); the catch-all hypotheses (unseen actions) keep theirs
+    catch = jnp.where(seen, 0.0, proba)
+    kept = jnp.where(available & seen, proba, 0.0)
     total = jnp.sum(kept)
     even = available / jnp.maximum(jnp.sum(available), 1)
-    proba = jnp.where(total > 0, kept / jnp.where(total > 0, total, 1.0), even)
+    cond = jnp.where(total > 0, kept / jnp.where(total > 0, total, 1.0), even)
+    proba = catch + (1.0 - jnp.sum(catch)) * cond
     x = F.reshape(1, -1) if model.spgp.kernel == "se" else F[None]
     mean_d, var_d = jax.vmap(lambda p, q: spgp_predict(p, x, noise=True, pseudo_sq=q))(
         model.spgp, pseudo_sq
@@ -503,10 +507,13 @@ class IntentionPredictor:
             layout); objects move when the robot delivers them. Traced: no recompile.
           available: optional (A,) bool, the actions that can be under way now (in the
             table task: the objects the robot has delivered and the person has not
-            finished taking). The current-action probabilities are conditioned on it
-            (eq. 3 times the indicator, renormalised; an even split if the IVM gave the
-            available actions no weight), and ``next_action_proba`` follows them. Default:
-            every action. Traced: no recompile.
+            finished taking). The current-action probabilities of the actions seen at
+            the progress state are conditioned on it (eq. 3 times the indicator,
+            renormalised to their total; an even split over the available actions if the
+            IVM gave them no weight), the catch-all hypotheses of unseen actions keep
+            their weight (they stand for what the model never saw), and
+            ``next_action_proba`` follows them. Default: every action. Traced: no
+            recompile.
 
         Returns:
           HumanPrediction with per-action means and variances over the next n_f frames.

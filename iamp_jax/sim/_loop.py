@@ -183,8 +183,10 @@ class LoopConfig:
     """The prediction arm uses what the robot knows of the task (paper VII: "the human
     waits till the robot delivers the object"): an action ``Take_i`` can be under way
     only from the robot's delivery of object ``i`` until the person has finished taking
-    it. With none of them and the person at rest (``rest_m``, ``rest_s``), the person is
-    waiting: the current pose is held with its sensing variance, the no-prediction arm's
+    it, and only where the task order allows it after the takes finished so far. With
+    none of them and the person at rest (``rest_m``; over the last ``rest_s``, or since
+    their last take ended, at rest, if that is sooner), the person is waiting: the
+    current pose is held with its sensing variance, the no-prediction arm's
     obstacle, instead of the predictor's mixture (which, from a resting window, predicts
     a reach that cannot start yet). False: the predictor's mixture at every step."""
     condition_on_task: bool = False
@@ -192,7 +194,10 @@ class LoopConfig:
     that can be under way (``predict(available=)``). Off by default: on 1x4 (seeds 0-5) it
     gave eq. 12 7.0 against 6.7 without, and it narrowed the mixture of the waving person
     of Table II (whom no training set contained) to the reach hypotheses, who then
-    touched the robot for 2.08 s over 2 episodes against 0.39 s."""
+    touched the robot for 2.08 s over 2 episodes against 0.39 s. On the scene with
+    conflicts, with the task order in the availability and the catch-all keeping its
+    weight (1x4, (0,2)->(1,3), delta 0.95 / 0.99; seeds 0, 101, 102): 6.32 against 5.73,
+    1 contact either way."""
     rest_m: float = 0.045
     rest_s: float = 1.0
     """The person is at rest when every tracked joint, smoothed over 3 frames, stayed
@@ -889,6 +894,8 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         escapes=tally.escapes,
         slowed=tally.slowed,
         yields=tally.yields,
+        rechecks_failed=tally.rechecks_failed,
+        dwells_cut=tally.dwells_cut,
         compiles=int(n_compiles),
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
         tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),

@@ -91,6 +91,11 @@ class EpisodeMetrics:
     """Detours replaced by the slower move (``LoopConfig.detour_ratio``)."""
     yields: int
     """Detours replaced by braking to let the person pass."""
+    rechecks_failed: int
+    """Moves' last seconds whose committed track broke the bound against a new
+    prediction and were replanned (``LoopConfig.recheck``)."""
+    dwells_cut: int
+    """Dwells ended early because holding the pose broke the bound."""
     compiles: int
     """XLA backend compiles during the episode (0: everything compiled before)."""
     realtime_factor: float

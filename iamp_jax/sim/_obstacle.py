@@ -36,6 +36,10 @@ __all__ = [
 ]
 
 
+REST_MIN_FRAMES = 3
+"""The fewest sensed frames the rest test looks at (its 3-frame smoothing needs them):
+just after a take ends, the window since its end is that short."""
+
 cv_forecast = jax.jit(constant_velocity, static_argnums=(1, 2))
 """``predict.constant_velocity`` as one program (the hand record's baseline, every step)."""
 
@@ -85,10 +89,16 @@ def human_obstacle(
         hs = held_pose(pose, cfg.hold_sigma + 1.0 * age, ja, jb, u, radii, T)
         return as_seen(hs, cfg), 1e3 * (time.perf_counter() - t0), None
     progress = person.progress(k_obs / fps)
-    available = available_actions(person.ids, delivered, progress) if cfg.task_aware else None
+    available = (
+        available_actions(person.ids, delivered, progress, person.order)
+        if cfg.task_aware else None
+    )  # fmt: skip
     waiting = False
-    if available is not None and not available.any():  # at rest over the last rest_s?
-        recent = fill_gaps(*recent_frames(obs_buf, valid_buf, k_obs, int(round(cfg.rest_s * fps))))
+    if available is not None and not available.any():
+        # at rest over the last rest_s, or since the last take ended (a take ends at rest)
+        n = int(round(cfg.rest_s * fps))
+        n = max(min(n, k_obs - person.last_done_frame(k_obs) + 1), REST_MIN_FRAMES)
+        recent = fill_gaps(*recent_frames(obs_buf, valid_buf, k_obs, n))
         waiting = at_rest(filled if recent is None else recent, cfg.rest_m)
     use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
@@ -184,10 +194,19 @@ def recent_frames(obs_buf, valid_buf, k_obs, n):
     return np.asarray(obs_buf[lo : k_obs + 1]), np.asarray(valid_buf[lo : k_obs + 1])
 
 
-def available_actions(ids, delivered, progress) -> np.ndarray:
-    """(A,) bool: the actions ``Take_i`` that can be under way, those whose object the
-    robot has delivered and the person has not finished taking (progress count 0)."""
-    return np.array([a in delivered and progress[i] == 0 for i, a in enumerate(ids)])
+def available_actions(ids, delivered, progress, order=None) -> np.ndarray:
+    """(A,) bool: the actions ``Take_i`` that can be under way: those whose object the
+    robot has delivered, that the person has not finished taking (progress count 0) and,
+    with the task ``order`` (a ``TaskOrder``), that the order allows next after the
+    actions finished so far (an action under way is among them: it started so)."""
+    allowed = None
+    if order is not None:
+        done = [a for i, a in enumerate(ids) if progress[i] > 0]
+        allowed = set(order.allowed_next(done))
+    return np.array([
+        a in delivered and progress[i] == 0 and (allowed is None or a in allowed)
+        for i, a in enumerate(ids)
+    ])  # fmt: skip
 
 
 def at_rest(window, rest_m: float) -> bool:

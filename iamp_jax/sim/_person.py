@@ -315,6 +315,12 @@ class SimulatedPerson:
                 out[self.ids.index(obj)] += 1
         return out
 
+    def last_done_frame(self, k: int) -> int:
+        """The frame at which the latest action finished by frame k ended (at rest), or
+        -1 if none had."""
+        ends = [e for e, kind, _ in self._events if kind == "done" and e <= k]
+        return max(ends, default=-1)
+
     def completion_time(self) -> float | None:
         """Time the last action ends, s (None before it is decided)."""
         ends = [k for k, kind, _ in self._events if kind == "done"]
