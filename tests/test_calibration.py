@@ -15,7 +15,13 @@ import pytest
 
 from iamp_jax.human import KINECT_UPPER_10, synthetic
 from iamp_jax.planner import human_spheres
-from iamp_jax.predict import IntentionPredictor, PredictorConfig, evaluate, spgp_predict
+from iamp_jax.predict import (
+    IntentionPredictor,
+    PredictorConfig,
+    evaluate,
+    format_evaluation,
+    spgp_predict,
+)
 from iamp_jax.predict._calibration import coverage, hdr_level
 
 CFG = PredictorConfig(
@@ -43,6 +49,32 @@ def test_held_out_subjects_are_covered(fitted):
     assert cal[0.5] < 0.9, cal  # not trivially everything
     assert set(res["calibration_by_lead"]) == {0.5, 0.9, 0.95, 0.99}
     assert len(res["calibration_by_lead"][0.9]) == pred.config_.features.n_f
+    # the hands by lead time: the predicted sd beside the RMS error of the mean, both
+    # growing from the first lead to the last (the further ahead, the less is known)
+    n_f = pred.config_.features.n_f
+    sd, err = np.array(res["hand_sd_cm_by_lead"]), np.array(res["hand_rmse_cm_by_lead"])
+    assert sd.shape == err.shape == (n_f,) and np.all(sd > 0) and np.all(err > 0)
+    assert sd[-1] > sd[0] and err[-1] > 2 * err[0], (sd, err)
+    assert len(res["calibration_hands_by_lead"][0.9]) == n_f
+    text = format_evaluation(res, n_f=n_f, fps=pred.fps_)
+    assert "predicted hand sd / RMS error" in text and "coverage by lead" in text
+
+
+def test_hand_spread_is_the_mixtures_sd_and_the_means_error():
+    """Two equally likely actions whose means sit +-d apart, each with variance v: the
+    mixture's variance is v + d^2, and a truth at one mean is d from the mixture mean."""
+    from iamp_jax.predict._evaluate import _hand_spread
+
+    N, A, n_f, J = 5, 2, 3, 2
+    d, v = 0.04, 0.03**2
+    M = np.zeros((N, A, n_f, J, 3))
+    M[:, 0], M[:, 1] = d, -d
+    V = np.full((N, A, n_f, J, 3), v)
+    W = np.full((N, A), 0.5)
+    X = np.full((N, n_f, J, 3), d)
+    sd, err = _hand_spread(W, M, V, X, [1])
+    np.testing.assert_allclose(sd, np.sqrt(v + d**2))
+    np.testing.assert_allclose(err, d)
 
 
 def test_scale_fit_on_a_training_subject(fitted):

@@ -77,8 +77,11 @@ def evaluate(
       next action), ``next_true_p_gt_0.9`` (fraction above 0.9), latency ``p50_ms`` /
       ``p99_ms`` of ``predict`` (the first, compiling call per progress state excluded),
       ``calibration`` ``{q: coverage}`` over all joints and lead times,
-      ``calibration_by_lead`` ``{q: [coverage at lead 1 .. n_f frames]}`` and
-      ``calibration_hands`` ``{q: coverage}`` on the hand joints.
+      ``calibration_by_lead`` ``{q: [coverage at lead 1 .. n_f frames]}``,
+      ``calibration_hands`` ``{q: coverage}`` on the hand joints and
+      ``calibration_hands_by_lead`` per lead; ``hand_sd_cm_by_lead`` and
+      ``hand_rmse_cm_by_lead`` (n_f lists): the predicted hands' mixture sd and the RMS
+      error of the mixture mean, per axis (``_hand_spread``).
     """
     observed = any(d.truth is None for d in db)
     cfg = pred.config_.features
@@ -137,6 +140,11 @@ def evaluate(
         n_samples=n_samples,
     ).reshape(N, n_f, J)
     by_lead = {float(q): [float(np.mean(u[:, k] <= q)) for k in range(n_f)] for q in levels}
+    hj = list(hands)
+    hands_by_lead = {
+        float(q): [float(np.mean(u[:, k, hj] <= q)) for k in range(n_f)] for q in levels
+    }
+    sd_lead, err_lead = _hand_spread(W, M, V, X, hj)
     nextp = np.array(nextp)
     out = dict(
         reference="observed" if observed else "truth",
@@ -160,8 +168,27 @@ def evaluate(
         p99_ms=float(np.percentile(lat_ms, 99)),
         calibration=coverage(u, levels),
         calibration_by_lead=by_lead,
-        calibration_hands=coverage(u[:, :, list(hands)], levels),
+        calibration_hands=coverage(u[:, :, hj], levels),
+        calibration_hands_by_lead=hands_by_lead,
+        hand_sd_cm_by_lead=[100 * float(x) for x in sd_lead],
+        hand_rmse_cm_by_lead=[100 * float(x) for x in err_lead],
     )
+
+
+def _hand_spread(W, M, V, X, hands):
+    """Per lead time, over the windows, the hand joints and the 3 axes: the RMS of the eq. 4
+    mixture's standard deviation (within-action variance plus the spread of the action
+    means) and the RMS error of the mixture mean, m: how large the predicted hand is
+    beside how far off its mean is.
+
+    W (N, A) weights; M, V (N, A, n_f, J, 3) means and variances; X (N, n_f, J, 3) truth.
+    Returns two (n_f,) arrays."""
+    M, V, X = M[..., hands, :], V[..., hands, :], X[..., hands, :]
+    mean = np.einsum("na,nakjc->nkjc", W, M)
+    var = np.einsum("na,nakjc->nkjc", W, V + (M - mean[:, None]) ** 2)
+    sd = np.sqrt(np.mean(var, axis=(0, 2, 3)))
+    err = np.sqrt(np.mean((mean - X) ** 2, axis=(0, 2, 3)))
+    return sd, err
 
 
 def _one_nn_accuracy(pred, train, F_test, labels, served, cap) -> float:
@@ -218,6 +245,24 @@ def format_evaluation(res: dict, n_f: int | None = None, fps: float | None = Non
             + "/".join(f"{100 * q:g}" for q in qs)
             + " % regions: "
             + " / ".join(f"{cov[q]:.3f}" for q in qs)
+        )
+    sd, err = res.get("hand_sd_cm_by_lead"), res.get("hand_rmse_cm_by_lead")
+    if sd and err:
+        n = len(sd)
+        at = sorted({max(n // 2 - 1, 0), n - 1})
+        when = lambda k: f"lead {k + 1}" + ("" if fps is None else f" ({(k + 1) / fps:.2g} s)")  # noqa: E731
+        lines.append(
+            "predicted hand sd / RMS error of its mean, per axis: "
+            + "; ".join(
+                f"{when(k)} {sd[k]:.1f} / {err[k]:.1f} cm ({sd[k] / err[k]:.2f}x)" for k in at
+            )
+        )
+    by_lead = res.get("calibration_hands_by_lead", {})
+    if 0.9 in by_lead:
+        c = by_lead[0.9]
+        lines.append(
+            f"hands' 90 % coverage by lead: first {c[0]:.3f}, middle {c[len(c) // 2 - 1]:.3f}, "
+            f"last {c[-1]:.3f}"
         )
     lines.append(f"predict() p50 / p99: {res['p50_ms']:.2f} / {res['p99_ms']:.2f} ms")
     return "\n".join(lines)
