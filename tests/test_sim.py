@@ -313,6 +313,12 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert both and all(h == frames[h["k"]] for h in both)
     assert m.mhd_frames_windows == len(frames) > 2 * m.mhd_windows > 0
     assert m.mhd_frames_cm == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
+    # the predicted hand's size beside its error at the horizon, on the same frames
+    sd_end = np.array([h["sd_end"] for h in frames.values()])
+    err_end = np.array([h["err_end"] for h in frames.values()])
+    assert np.all(sd_end > 0) and np.all(err_end >= 0)
+    assert m.hand_sd_end_cm == pytest.approx(100 * np.sqrt(np.mean(sd_end**2)))
+    assert m.hand_err_end_cm == pytest.approx(100 * np.sqrt(np.mean(err_end**2)))
     # start_after_dwell: the move after a release starts when the release dwell ends,
     # between replanning ticks, not at the next tick
     # (or at once, where holding the release broke the bound: the dwell was cut)

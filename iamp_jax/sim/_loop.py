@@ -860,6 +860,10 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         vals = [h[key] for h in scores if h.get(key) is not None]
         return 100 * float(np.mean(vals)) if vals else float("nan")
 
+    def rms(key, scores):
+        vals = [h[key] for h in scores if h.get(key) is not None]
+        return 100 * float(np.sqrt(np.mean(np.square(vals)))) if vals else float("nan")
+
     pct = lambda x, q: float(np.percentile(x, q)) if len(x) else float("nan")  # noqa: E731
     acc = metrics.acceleration_profile(q_exec, sample_t)  # eq. 12's integrand, as executed
     n_released = len(handover)
@@ -876,6 +880,8 @@ def _measure(cfg, robot, person, track, executed, tally, steps, fetches, handove
         mhd_frames_cv_cm=mhd("mhd_cv", frames),
         mhd_frames_hold_cm=mhd("mhd_hold", frames),
         mhd_frames_windows=len(frames),
+        hand_sd_end_cm=rms("sd_end", frames),
+        hand_err_end_cm=rms("err_end", frames),
         predict_ms_p50=pct(tally.pred_ms[1:], 50),
         predict_ms_p99=pct(tally.pred_ms[1:], 99),
         plan_ms_p50=pct(tally.plan_ms[1:], 50),

@@ -55,6 +55,13 @@ class EpisodeMetrics:
     """``mhd_hold_cm`` at every second sensed frame, cm."""
     mhd_frames_windows: int
     """Sensed frames the three frame figures average over."""
+    hand_sd_end_cm: float
+    """Over the same frames, the RMS of the predicted moving hand's sd per axis at the
+    horizon's last frame (the eq. 4 mixture: within-action variance plus the spread of
+    the action means), cm."""
+    hand_err_end_cm: float
+    """The RMS error per axis of the mixture mean there, cm: beside ``hand_sd_end_cm``,
+    how large the predicted hand is against how far off it is."""
     predict_ms_p50: float
     """Median prediction time per step (the first step left out), ms."""
     predict_ms_p99: float

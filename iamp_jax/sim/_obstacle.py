@@ -173,7 +173,10 @@ def synthetic_pose(ws: Workspace) -> np.ndarray:
 
 
 def score_hand(person, rec, n_f):
-    """MHD of the moving hand over the horizon: mixture mean, constant velocity, hold."""
+    """MHD of the moving hand over the horizon (mixture mean, constant velocity, hold),
+    and at the horizon's last frame the RMS over the axes of the mixture's sd and of its
+    mean's error (``sd_end``, ``err_end``, m): how large the predicted hand is beside how
+    far off it is."""
     k = rec["k"]
     if k + n_f >= person.n_frames:
         return None
@@ -183,8 +186,11 @@ def score_hand(person, rec, n_f):
     truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
     hold = np.repeat(rec["hold"][None, j], n_f, 0)
     score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
+    rms = lambda v: float(np.sqrt(np.mean(np.square(v))))  # noqa: E731
+    end_err = rec["mean"][-1, j] - truth[-1]
     return dict(k=int(k), joint=int(j), mhd=score(rec["mean"][:, j]),
-                mhd_cv=score(rec["cv"][:, j]), mhd_hold=score(hold))  # fmt: skip
+                mhd_cv=score(rec["cv"][:, j]), mhd_hold=score(hold),
+                sd_end=rms(rec["sd"][-1, j]), err_end=rms(end_err))  # fmt: skip
 
 
 def recent_frames(obs_buf, valid_buf, k_obs, n):
