@@ -443,14 +443,12 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         res = jax.block_until_ready(_plan(prob, config=pcfg))
         return times, prob, res, warm, ms, hand, 1e3 * (time.perf_counter() - t0)
 
-    def holds(q, t_s, objects, seed):
-        """Whether holding ``q`` from ``t_s`` on keeps the bound against the latest
-        prediction (a dwell's re-check): ``_executes`` of the held pose over the window."""
-        move = (t_s, q, np.zeros_like(q), q, objects, k_sensed, seed)
-        times, prob, warm, ms, hand = predict(move, t_s + cfg.min_move_s, None)
-        path = np.broadcast_to(np.asarray(q, np.float64), (len(times), q.size))
-        chk = _executes(track, times, path, prob, pcfg)
-        return bool(chk.feasible), float(chk.max_bound), ms, hand
+    def recheck(move, end):
+        """The committed track from the move's start to ``end`` (holding after its last
+        waypoint), checked as executed against the latest prediction (``LoopConfig.recheck``):
+        (verification, times, its waypoints there, prediction ms, hand record)."""
+        times, prob, warm, ms, hand = predict(move, end, track)
+        return _executes(track, times, warm, prob, pcfg), times, warm, ms, hand
 
     def object_positions(at, q_at=None):
         pos = np.asarray(ws.pickups, np.float64).copy()
@@ -534,8 +532,11 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 if cfg.recheck and k_sensed >= 0 and dwell_check is None:
                     # the held pose against the latest prediction: where holding breaks
                     # the bound, the dwell ends now and the next move is planned at once
-                    ok, bound, ms, hand = holds(track(t_next), t_next, objects_now(), len(steps))
-                    dwell_check = dict(ok=ok, bound=bound, what=phase["what"])
+                    q = track(t_next)
+                    move = (t_next, q, np.zeros_like(q), q, objects_now(), k_sensed, len(steps))
+                    chk, *_, ms, _ = recheck(move, t_next + cfg.min_move_s)
+                    ok = bool(chk.feasible)
+                    dwell_check = dict(ok=ok, bound=float(chk.max_bound), what=phase["what"])
                     tally.pred_ms.append(ms)
                     if not ok:
                         tally.dwells_cut += 1
@@ -552,7 +553,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
             qd1 = track.velocity(t_s) if phase["planned"] else np.zeros_like(q1)
             remaining = phase["end"] - t_s
             objects = objects_now()
-            recheck = None
+            checked = None
             if (
                 cfg.recheck and phase["planned"] and remaining < 2 * dt
                 and track.end - t_s >= RECHECK_MIN_S
@@ -560,16 +561,15 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 # the last second: the committed motion against the latest prediction,
                 # re-committed as checked (the spline through its own samples), or replanned
                 move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
-                times, prob, warm, ms, hand = predict(move, track.end, track)
+                chk, times, warm, ms, hand = recheck(move, track.end)
                 tally.pred_ms.append(ms)
-                chk = _executes(track, times, warm, prob, pcfg)
-                recheck = dict(ok=bool(chk.feasible), bound=float(chk.max_bound))
-                if recheck["ok"]:
+                checked = dict(ok=bool(chk.feasible), bound=float(chk.max_bound))
+                if checked["ok"]:
                     track.commit(times, warm)
                 else:
                     tally.rechecks_failed += 1
-                step.update(recheck=recheck, hand=hand, predict_ms=ms)
-            if not phase["planned"] or remaining >= 2 * dt or (recheck and not recheck["ok"]):
+                step.update(recheck=checked, hand=hand, predict_ms=ms)
+            if not phase["planned"] or remaining >= 2 * dt or (checked and not checked["ok"]):
                 at_rest = not np.any(np.abs(qd1) > 1e-6)
                 floor = cfg.min_move_s if at_rest else 2 * dt
                 end = max(phase["end"], t_s + nominal_duration(ws, q1, phase["goal"], floor))
