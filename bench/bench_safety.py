@@ -3,7 +3,8 @@
 Every combination of
 - risk: "pair" (the paper's eq. 7, max over pairs) or "body" (union bound over all pairs);
 - check: "waypoints" (substeps = 0) or "continuous" (substeps = 4, swept spheres);
-- bound: "volume" (eq. 11) or "min" (min of eq. 11 and the eigen-aligned box bound);
+- bound: "volume" (eq. 11), "min" (min of eq. 11 and the eigen-aligned box bound) or
+  "grid" (min of eq. 11 and the anchored grid bound, the default);
 plans the same suite at delta 0.90 / 0.95 / 0.99: random problems for the iiwa14 and the
 Fetch arm (``planner.random_problem``, a moving person with full covariances) plus the
 crossing problem. Per row: success rate, planning time (p50, compile excluded), median
@@ -12,6 +13,19 @@ status-ok plans: the fraction whose sampled whole-body collision probability, on
 continuously executed motion, exceeds 1 - delta (by more than 3 standard errors), and the
 largest sampled probability over the limit. Only "body" x "continuous" promises that
 fraction is 0.
+
+Then the looseness of the certified whole-body figure, split into its parts, for
+"body" x "continuous" with the "min" and "grid" bounds: at every status-ok plan, the
+returned max bound over the sampled whole-body probability (at and between the
+waypoints, 10^5 samples; the acceptance figure of issue 9/12), and at the check point
+where the bound peaks, the ratios
+- screen: verify's bound / the exact bound summed over every pair (what the cheap screen
+  of the pairs outside the ``verify_pairs`` adds);
+- pair: the summed exact bounds / the summed sampled pair probabilities;
+- union: the summed pair probabilities / the sampled union (the same grown spheres);
+- sweep: the sampled union on the grown spheres / the largest sampled instantaneous
+  probability over the sub-interval (swept-sphere growth and sub-interval inflation).
+Their product is the peak's bound / truth.
 Run: python bench/bench_safety.py [--problems 6] [--json FILE]
 """
 
@@ -60,7 +74,7 @@ def run(problems: int = 6, out: str | None = None):
     suite = _suite(problems)
     fn = jax.jit(iamp.planner.plan, static_argnames="config")
     rows = []
-    variants = list(itertools.product(("pair", "body"), (0, 4), ("volume", "min")))
+    variants = list(itertools.product(("pair", "body"), (0, 4), ("volume", "min", "grid")))
     for risk, sub, bound in variants:
         cfg = PlannerConfig(
             n_waypoints=T, n_starts=16, n_iters=60, risk=risk, substeps=sub, bound=bound
@@ -108,7 +122,82 @@ def run(problems: int = 6, out: str | None = None):
                 )
             )
             print(rows[-1], flush=True)
+    for bound in ("min", "grid"):
+        rows += looseness(suite, bound)
     return report("safety", rows, out)
+
+
+def _peak_split(p, q, cfg, v, rng):
+    """The four looseness ratios at the check point where the bound peaks (module doc)."""
+    from iamp_jax.kernels import body_collision_bound
+    from iamp_jax.planner import check_points
+    from iamp_jax.planner._verify import moving_index
+
+    cp = check_points(q, p, cfg)
+    k = int(np.argmax(np.asarray(v.bound_checks)))
+    S = np.asarray(cp.spheres[k])[moving_index(p.robot)]
+    mu, cov = np.asarray(cp.human_means[:, k]), np.asarray(cp.human_covs[:, k])
+    hr, w = np.asarray(cp.human_radii[k]), np.asarray(p.human.weights)
+    exact = float(body_collision_bound(S, w, mu, cov, hr, method=cfg.bound))
+    pair, union = np.zeros((len(S), len(hr))), 0.0
+    n = 100_000
+    for a in range(len(w)):
+        z = rng.standard_normal((n, len(hr), 3))
+        x = mu[a][None] + np.einsum("hij,nhj->nhi", np.linalg.cholesky(cov[a]), z)
+        hit = (
+            np.sum((x[:, None] - S[None, :, None, :3]) ** 2, -1)
+            <= (S[None, :, None, 3] + hr[None, None]) ** 2
+        )
+        pair += w[a] * hit.mean(0)
+        union += w[a] * hit.any((1, 2)).mean()
+    wt = np.asarray(p.times)
+    t = float(cp.times[k])
+    i = min(max(int(np.searchsorted(wt, t)) - 1, 0), len(wt) - 2)
+    h = (wt[i + 1] - wt[i]) / cfg.substeps
+    P, _ = monte_carlo_collision(p, q, np.linspace(t - h / 2, t + h / 2, 9), n_samples=n)
+    f = lambda x: max(float(x), 1.0 / n)  # noqa: E731
+    b = float(np.asarray(v.bound_checks)[k])
+    return dict(
+        screen=b / max(exact, 1e-12), pair=exact / f(pair.sum()), union=f(pair.sum()) / f(union),
+        sweep=f(union) / f(P.max()),
+    )  # fmt: skip
+
+
+def looseness(suite, bound: str, delta: float = 0.95):
+    """Rows of the returned bound / Monte Carlo truth at status-ok plans (module doc)."""
+    cfg = PlannerConfig(n_waypoints=T, n_starts=16, n_iters=60, risk="body", bound=bound)
+    fn = jax.jit(iamp.planner.plan, static_argnames="config")
+    check = jax.jit(iamp.planner.verify, static_argnames="config")
+    rng = np.random.default_rng(0)
+    ratios, parts, ok, gaps = [], [], [], []
+    for _, base in suite:
+        p = base.replace(delta=delta)
+        res = block(fn(p, config=cfg))
+        ok.append(bool(res.ok))
+        if not res.ok:
+            continue
+        q = np.asarray(res.trajectory)
+        gaps.append(_human_gap(p, res.trajectory))
+        wt = np.asarray(p.times)
+        ts = np.unique(np.concatenate([np.linspace(a, b, 6) for a, b in zip(wt, wt[1:])]))
+        P, _ = monte_carlo_collision(p, q, ts, n_samples=100_000, seed=len(ratios))
+        v = check(res.trajectory, p, config=cfg)
+        truth = float(P.max())
+        if truth < 1e-4:  # too rare to measure with 10^5 samples
+            continue
+        ratios.append(float(v.max_bound) / truth)
+        parts.append(_peak_split(p, q, cfg, v, rng))
+    med = lambda key: float(np.median([x[key] for x in parts])) if parts else float("nan")  # noqa: E731
+    row = dict(
+        looseness=bound, delta=delta, success=float(np.mean(ok)),
+        human_gap_cm=100 * float(np.median(gaps)) if gaps else float("nan"),
+        measured=f"{len(ratios)}/{int(np.sum(ok))}",
+        bound_over_mc_median=float(np.median(ratios)) if ratios else float("nan"),
+        bound_over_mc_max=float(np.max(ratios)) if ratios else float("nan"),
+        screen=med("screen"), pair=med("pair"), union=med("union"), sweep=med("sweep"),
+    )  # fmt: skip
+    print(row, flush=True)
+    return [row]
 
 
 if __name__ == "__main__":

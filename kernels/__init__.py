@@ -1,5 +1,6 @@
 """Low-level pure-JAX kernels: alignment (DTW, GAK), FITC sparse GPs, Gaussian-sphere bounds
-(eq. 11's volume bound, the eigen-aligned box and staircase bounds, and their minimum).
+(eq. 11's volume bound, the eigen-aligned box, staircase and anchored grid bounds, and
+the minima).
 
 This package is a leaf: it imports only ``jax`` and ``numpy``. It is installed as
 ``iamp_jax.kernels`` (the source folder is ``kernels/``).
@@ -9,6 +10,7 @@ from ._box import BoxFactors as BoxFactors
 from ._box import body_collision_bound as body_collision_bound
 from ._box import box_factors as box_factors
 from ._box import log_box_bound_pairs as log_box_bound_pairs
+from ._box import log_box_screen_pairs as log_box_screen_pairs
 from ._box import sphere_box_bound as sphere_box_bound
 from ._box import sphere_min_bound as sphere_min_bound
 from ._box import sphere_staircase_bound as sphere_staircase_bound
@@ -31,6 +33,10 @@ from ._gak import gak_matrix as gak_matrix
 from ._gak import gak_sigma as gak_sigma
 from ._gak import log_gak_matrix as log_gak_matrix
 from ._gak import log_gak_self as log_gak_self
+from ._grid import GRID_CELLS as GRID_CELLS
+from ._grid import log_grid_bound_pairs as log_grid_bound_pairs
+from ._grid import sphere_grid_bound as sphere_grid_bound
+from ._grid import sphere_grid_lower_bound as sphere_grid_lower_bound
 
 __all__ = [
     "dtw",
@@ -54,8 +60,13 @@ __all__ = [
     "sphere_box_bound",
     "sphere_staircase_bound",
     "sphere_min_bound",
+    "sphere_grid_bound",
+    "sphere_grid_lower_bound",
+    "log_grid_bound_pairs",
+    "GRID_CELLS",
     "body_collision_bound",
     "log_box_bound_pairs",
+    "log_box_screen_pairs",
     "box_factors",
     "BoxFactors",
     "METHODS",

@@ -75,6 +75,7 @@ __all__ = [
     "BoxFactors",
     "box_factors",
     "log_box_bound_pairs",
+    "log_box_screen_pairs",
     "sphere_box_bound",
     "sphere_staircase_bound",
     "sphere_min_bound",
@@ -217,6 +218,33 @@ def log_box_bound_pairs(mu, factors: BoxFactors, center, radius):
     return _log_box(mu, f, center, radius)
 
 
+def log_box_screen_pairs(mu, factors: BoxFactors, center, radius):
+    """A cheap upper bound (...,) on the log box bound: no error function, for screening
+    many pairs at once.
+
+    Per eigen-axis, with ``z = max(0, |m_i| - r) / s_i`` the standardised distance from the
+    mean to the nearer end of the cube's side, the interval's probability is at most the
+    density at that end times the side, ``phi(z) 2 r / s_i``, and, for z > 0, the tail beyond
+    it, ``Phi(-z) <= phi(z) / z`` (the Mills ratio bound); and at most 1. The product over
+    the three axes bounds the box bound, hence ``P``. Same broadcasting as
+    ``log_box_bound_pairs``; no gradient is meant to flow (a screen).
+    """
+    m = _project(mu, factors, center)
+    tiny = jnp.finfo(jnp.result_type(radius)).tiny
+    out = 0.0
+    for mi, si in zip(m, factors.s):
+        gap = jnp.maximum(jnp.abs(mi) - radius, 0.0)
+        pos = si > 0
+        sd = jnp.where(pos, si, 1.0)
+        z = gap / sd
+        width = jnp.log(jnp.maximum(2.0 * radius / sd, tiny))
+        mills = -jnp.log(jnp.maximum(z, tiny))
+        log_i = -0.5 * (z * z + _LOG_2PI) + jnp.where(z > 0, jnp.minimum(width, mills), width)
+        log_i = jnp.minimum(log_i, 0.0)
+        out = out + jnp.where(pos, log_i, jnp.where(gap > 0, -jnp.inf, 0.0))
+    return out
+
+
 def _inputs(mu, cov, center, radius):
     """Validated float arrays of one dtype (radius checked >= 0 when concrete)."""
     mu, cov, center, radius = _prepare_raw(mu, cov, center, radius)
@@ -342,12 +370,16 @@ def sphere_min_bound(mu, cov, center, radius, *, iters: int = NEWTON_ITERS):
 def _log_method(mu, cov, center, radius, method: str, iters: int):
     """Unclipped log bound of ``method`` for broadcastable arrays (validated method)."""
     logs = []
-    if method in ("volume", "min"):
+    if method in ("volume", "min", "grid"):
         f = cov_factors(cov)
         _, maha = _x_max_and_maha(mu, f, center, radius, iters)
         logs.append(_log_bound(maha, f, radius))
     if method in ("box", "min"):
         logs.append(_log_box(mu, box_factors(cov), center, radius))
+    if method == "grid":
+        from ._grid import GRID_CELLS, _log_grid  # _grid builds on this module
+
+        logs.append(_log_grid(mu, box_factors(cov), center, radius, GRID_CELLS))
     return logs[0] if len(logs) == 1 else jnp.minimum(logs[0], logs[1])
 
 
@@ -371,7 +403,8 @@ def body_collision_bound(
       means: (A, H, 3) human sphere centre means per action, m, or (A, T, H, 3).
       covs: (A, H, 3, 3) or (A, H, 3) covariances, m^2 (or with T after A).
       radii: (H,) human sphere radii, m.
-      method: "volume" (eq. 11), "box" (DESIGN 5.13) or "min" (the smaller; default).
+      method: "volume" (eq. 11), "box" (DESIGN 5.13), "min" (the smaller; default) or
+        "grid" (the smaller of eq. 11 and the anchored grid bound, ``_grid.py``).
       iters: Newton iterations of the volume bound (static).
 
     Returns:

@@ -291,17 +291,19 @@ def sphere_collision_bound(mu, cov, center, radius, *, iters: int = NEWTON_ITERS
     return jnp.exp(jnp.minimum(_log_bound(maha, f, radius), 0.0))
 
 
-METHODS = ("volume", "box", "min")
+METHODS = ("volume", "box", "min", "grid")
 """Pair bounds accepted by ``method=``: eq. 11's volume bound, the eigen-aligned box bound
-(DESIGN.md 5.13, ``_box.py``) and their minimum (the default)."""
+(DESIGN.md 5.13, ``_box.py``), their minimum (the default), and the minimum of eq. 11 and
+the anchored grid bound (``_grid.py``, ``GRID_CELLS`` columns per lateral axis)."""
 
 
 def check_method(method) -> str:
     """Raise a ValueError naming the choices unless ``method`` is one of ``METHODS``."""
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(
-            f"method must be one of 'volume' (eq. 11), 'box' (eigen-aligned box bound) or "
-            f"'min' (the smaller of the two, the default); got {method!r}."
+            f"method must be one of 'volume' (eq. 11), 'box' (eigen-aligned box bound), "
+            f"'min' (the smaller of the two, the default) or 'grid' (eq. 11 and the "
+            f"anchored grid bound); got {method!r}."
         )
     return method
 
@@ -327,8 +329,8 @@ def mixture_collision_bound(
       center: (3,) fixed sphere centre, m.
       radius: () sum of radii, m.
       iters: Newton iterations (static).
-      method: pair bound: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (the smaller
-        of the two rigorous bounds; default).
+      method: pair bound: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (the smaller
+        of the two rigorous bounds; default) or "grid" (eq. 11 and the anchored grid bound).
 
     Returns:
       () bound in [0, 1].
@@ -399,7 +401,7 @@ def collision_bound_matrix(
       covs: (A, H, 3, 3) or (A, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
-      method: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (default).
+      method: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (default) or "grid".
 
     Returns:
       (R, H) bounds in [0, 1].
@@ -429,7 +431,7 @@ def max_collision_bound(
       covs: (A, T, H, 3, 3) or (A, T, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
-      method: "volume" (eq. 11), "box" (DESIGN.md 5.13) or "min" (default).
+      method: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (default) or "grid".
 
     Returns:
       ``(bound, argmax)``: bound (T,) in [0, 1]; argmax (T, 2) int, the (robot sphere,

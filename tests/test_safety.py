@@ -63,21 +63,37 @@ def _held(robot, q, T):
     return np.broadcast_to(np.asarray(q, np.float32), (T, robot.dof))
 
 
-def test_body_check_fails_where_every_pair_passes():
-    """Six human spheres, each alone well under 1 - delta against the arm, together over."""
+def _six_beside_the_arm(gap: float):
+    """The arm held at one pose, six human spheres (sd 3 cm) ``gap`` m beyond contact along
+    +y from six of its spheres (the arm lies in the xz plane at this q)."""
     robot = iamp.robot.iiwa14()
     T, q = 3, np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
     S = np.asarray(robot.spheres(jnp.asarray(q, jnp.float32)))[_moving(robot)]
-    # human spheres 14 cm beyond contact along +y from six robot spheres (the arm lies
-    # in the xz plane at this q)
     pick = np.linspace(3, len(S) - 1, 6).astype(int)
-    centres = S[pick, :3] + np.array([0.0, 1.0, 0.0]) * (S[pick, 3:4] + 0.05 + 0.14)
+    centres = S[pick, :3] + np.array([0.0, 1.0, 0.0]) * (S[pick, 3:4] + 0.05 + gap)
     human = static_human(centres, 0.03, 0.05, T)
     p = PlanningProblem.create(robot, q, q, n_waypoints=T, human=human, delta=0.95)
-    traj = jnp.asarray(_held(robot, q, T))
-    by = {r: verify(traj, p, PlannerConfig(n_waypoints=T, risk=r)) for r in ("pair", "body")}
+    return p, jnp.asarray(_held(robot, q, T))
+
+
+def test_body_check_fails_where_every_pair_passes():
+    """Six human spheres, each alone well under 1 - delta against the arm, together over."""
+    p, traj = _six_beside_the_arm(0.08)
+    by = {r: verify(traj, p, PlannerConfig(n_waypoints=3, risk=r)) for r in ("pair", "body")}
     assert float(by["pair"].max_bound) <= 0.05 < float(by["body"].max_bound)
     assert bool(by["pair"].feasible) and not bool(by["body"].feasible)
+
+
+def test_grid_bound_certifies_a_body_the_box_bound_cannot():
+    """The old union bound (eq. 11 and the box, "min") exceeds 1 - delta = 0.05 on a body
+    whose Monte Carlo probability is 0.017; the grid bound certifies it, and both stay
+    above the truth."""
+    p, traj = _six_beside_the_arm(0.09)
+    old, new = (verify(traj, p, PlannerConfig(n_waypoints=3, bound=b)) for b in ("min", "grid"))
+    P, se = monte_carlo_collision(p, np.asarray(traj), np.asarray(p.times), n_samples=200_000)
+    truth = float(np.max(P + 3 * se))
+    assert truth < float(new.max_bound) <= 0.05 < float(old.max_bound)
+    assert bool(new.feasible) and not bool(old.feasible)
 
 
 def test_fast_motion_caught_only_in_continuous_time():
@@ -172,7 +188,7 @@ def test_verify_never_below_exhaustive_and_equal_when_all_pairs_exact(risk, subs
         traj = jnp.asarray(np.linspace(p.q_start, p.q_goal, T))
         cfg = PlannerConfig(n_waypoints=T, risk=risk, substeps=substeps, verify_pairs=4)
         cp = check_points_jit(traj, p, cfg)
-        truth = _exhaustive(cp, p, moving, risk, "min")
+        truth = _exhaustive(cp, p, moving, risk, cfg.bound)
         got = np.asarray(verify(traj, p, cfg).bound_checks)
         assert np.all(got >= truth * (1 - 1e-4) - 1e-12)
         every = dataclasses.replace(cfg, verify_pairs=int(moving.sum()) * 3)
@@ -275,3 +291,44 @@ def test_new_functions_reject_bad_input():
         monte_carlo_collision(p, traj, [-1.0, 0.5])
     with pytest.raises(ValueError, match="no safe start and goal"):
         random_problem(robot, 0, n_waypoints=6, radius=2.0, max_tries=2)
+
+
+def test_correlated_body_model_sampled_and_bounded():
+    """The prediction's own model (joints Gaussian, spheres on their segments): the held
+    arm beside a forearm of 5 spheres. Its marginals are the planner's spheres; the union
+    over spheres that move together is smaller than with independent spheres, and the
+    certified bound stays above both."""
+    from iamp_jax.human import KINECT_UPPER_10
+    from iamp_jax.planner import joint_gaussians
+    from iamp_jax.predict import HumanPrediction
+
+    robot = iamp.robot.iiwa14()
+    q = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+    S = np.asarray(robot.spheres(jnp.asarray(q, jnp.float32)))[_moving(robot)]
+    sk = KINECT_UPPER_10
+    ja, jb, _, radius = sk.sphere_weights()
+    seg = int(np.argmax(np.bincount(ja * sk.n_joints + jb)))  # the segment with most spheres
+    a, b = divmod(seg, sk.n_joints)
+    # the whole body far away, that segment alongside the arm's outer half, 8 cm out
+    mean = np.full((1, 15, sk.n_joints, 3), 5.0, np.float32)
+    side = np.array([0.0, S[:, 3].max() + radius.max() + 0.08, 0.0])
+    mean[:, :, a] = S[len(S) // 2, :3] + side
+    mean[:, :, b] = S[-1, :3] + side
+    var = np.full_like(mean, 0.06**2)
+    pred = HumanPrediction(np.ones(1, np.float32), np.ones(1, np.float32), mean, var, dt=1 / 15)
+    T = 3
+    times = np.linspace(0.0, 0.4, T)
+    jg = joint_gaussians(pred, sk, times)
+    p = PlanningProblem.create(
+        robot, q, q, n_waypoints=T, duration=0.4, human=jg.spheres(), delta=0.9
+    )
+    traj = jnp.asarray(_held(robot, q, T))
+    ts = np.asarray(times)
+    P_ind, se_i = monte_carlo_collision(p, np.asarray(traj), ts, n_samples=200_000)
+    P_cor, se_c = monte_carlo_collision(p, np.asarray(traj), ts, n_samples=200_000, joints=jg)
+    bound = float(verify(traj, p, PlannerConfig(n_waypoints=T)).max_bound)
+    assert P_cor.max() > 0.02  # the case is not vacuous (0.042 against 0.070)
+    assert np.all(P_cor < 0.8 * P_ind - 3 * (se_i + se_c))
+    assert bound >= P_ind.max()
+    with pytest.raises(ValueError, match="JointGaussians"):
+        monte_carlo_collision(p, np.asarray(traj), ts, joints=joint_gaussians(pred, sk, times[:2]))

@@ -22,7 +22,9 @@ from ._fallback import Fallback as Fallback
 from ._fallback import brake as brake
 from ._fallback import hold_if_infeasible as hold_if_infeasible
 from ._human import HumanSpheres as HumanSpheres
+from ._human import JointGaussians as JointGaussians
 from ._human import human_spheres as human_spheres
+from ._human import joint_gaussians as joint_gaussians
 from ._human import static_human as static_human
 from ._montecarlo import monte_carlo_collision as monte_carlo_collision
 from ._plan import init as init
@@ -62,6 +64,8 @@ __all__ = [
     "CostWeights",
     "HumanSpheres",
     "human_spheres",
+    "JointGaussians",
+    "joint_gaussians",
     "static_human",
     "no_human",
     "crossing_problem",

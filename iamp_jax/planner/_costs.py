@@ -131,7 +131,9 @@ def exact_pairs(problem: PlanningProblem, spheres_w, pairs: PairData, config, it
     onehot = jax.nn.one_hot(pairs.robot_index, spheres_w.shape[1], dtype=spheres_w.dtype)
     o = jnp.einsum("tkr,trc->tkc", onehot, spheres_w)  # (Tw, k, 4)
     r = o[..., 3] + pairs.radius  # (Tw, k)
-    lb = pair_log_bounds(pairs.means, pairs.vol, pairs.box, o[..., :3], r, config, iters)
+    lb = pair_log_bounds(
+        pairs.means, pairs.vol, pairs.box, o[..., :3], r, config, iters, config.cost_grid_cells
+    )
     logw = jnp.log(jnp.maximum(h.weights, 1e-30))[:, None, None]
     mix = jax.nn.logsumexp(lb + logw, axis=0)
     dist = jnp.sqrt(sq_dist(pairs.means, o[None, ..., :3]) + 1e-12)

@@ -6,6 +6,13 @@ joint space between waypoints; each human sphere centre is Gaussian with its mea
 covariance interpolated linearly between waypoints; the action hypothesis is drawn with
 probability ``p(c)``, and given it the sphere centres are drawn independently. A sample
 collides when any robot sphere overlaps any human sphere.
+
+With ``joints`` (a ``JointGaussians``, from ``planner.joint_gaussians``) it samples the
+prediction's own, correlated model instead: the joints are drawn (independently, their
+means and variances interpolated linearly between waypoints) and every sphere sits on its
+segment, ``(1 - u) z_a + u z_b``, so the spheres of one segment move together. Each
+sphere's marginal is the same Gaussian in both models; only the dependence differs, and
+the union bound that ``verify`` certifies holds for either.
 """
 
 from __future__ import annotations
@@ -41,8 +48,34 @@ def _any_hit(key, w, mu, chol, spheres, radii, n: int):
     return jax.lax.map(one, (keys, mu, chol, spheres)) * jnp.sum(w)
 
 
+@functools.partial(jax.jit, static_argnames="n")
+def _any_hit_joints(key, w, mu, sd, ja, jb, u, spheres, radii, n: int):
+    """(N,) P(any overlap) with correlated spheres; mu, sd (N, A, J, 3) joint means and
+    standard deviations, ja, jb, u (H,) the spheres' segments and positions."""
+    uu = u[:, None]
+
+    def one(args):
+        k, m, s, sph = args
+        ka, kz = jax.random.split(k)
+        a = jax.random.choice(ka, w.shape[0], (n,), p=w / jnp.sum(w))
+        z = m[a] + s[a] * jax.random.normal(kz, (n,) + m.shape[1:], m.dtype)  # (n, J, 3)
+        x = (1 - uu) * z[:, ja] + uu * z[:, jb]  # (n, H, 3)
+        d2 = jnp.sum((x[:, None] - sph[None, :, None, :3]) ** 2, -1)  # (n, R, H)
+        reach = (sph[None, :, None, 3] + radii) ** 2
+        return jnp.mean(jnp.any(d2 <= reach, axis=(1, 2)))
+
+    keys = jax.random.split(key, mu.shape[0])
+    return jax.lax.map(one, (keys, mu, sd, spheres)) * jnp.sum(w)
+
+
 def monte_carlo_collision(
-    problem: PlanningProblem, trajectory, times, *, n_samples: int = 100_000, seed: int = 0
+    problem: PlanningProblem,
+    trajectory,
+    times,
+    *,
+    n_samples: int = 100_000,
+    seed: int = 0,
+    joints=None,
 ):
     """Sampled P(any robot sphere touches any human sphere) at the given times.
 
@@ -52,6 +85,8 @@ def monte_carlo_collision(
       times: (N,) query times within ``problem.times``, s.
       n_samples: samples per time.
       seed: random seed.
+      joints: optional ``JointGaussians`` at the problem's waypoint times (the same
+        body as ``problem.human``): sample the correlated model (module docstring).
 
     Returns:
       ``(p, se)``: (N,) estimates and their standard errors.
@@ -69,11 +104,27 @@ def monte_carlo_collision(
         fb = f.reshape((-1,) + (1,) * (x.ndim - 1))
         return (1 - fb) * x[i] + fb * x[i + 1]
 
-    mu, cov = lerp(h.means), lerp(h.full_covs())
     q = np.asarray(trajectory, np.float64)
     q = (1 - f[:, None]) * q[i] + f[:, None] * q[i + 1]
     spheres = jax.vmap(problem.robot.spheres)(jnp.asarray(q, jnp.float32))
     spheres = spheres[:, moving_index(problem.robot)]
+    if joints is not None:
+        if tuple(np.shape(joints.means)[1:2]) != (len(wt),) or len(joints.u) != len(h.radii):
+            raise ValueError(
+                "joints must be the JointGaussians of problem.human: (A, T, J, 3) at the "
+                f"problem's {len(wt)} waypoints, with its {len(h.radii)} spheres "
+                "(planner.joint_gaussians(prediction, skeleton, times))."
+            )
+        f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        p = _any_hit_joints(
+            jax.random.PRNGKey(seed), f32(joints.weights), f32(lerp(joints.means)),
+            f32(np.sqrt(np.maximum(lerp(joints.vars), 0.0))), jnp.asarray(joints.joint_a),
+            jnp.asarray(joints.joint_b), f32(joints.u), spheres, f32(joints.radii),
+            n=int(n_samples),
+        )  # fmt: skip
+        p = np.asarray(p, np.float64)
+        return p, np.sqrt(np.maximum(p * (1 - p), 1.0 / n_samples) / n_samples)
+    mu, cov = lerp(h.means), lerp(h.full_covs())
     p = np.asarray(
         _any_hit(
             jax.random.PRNGKey(seed), jnp.asarray(h.weights, jnp.float32),

@@ -126,7 +126,7 @@ def plan(
       one with status INFEASIBLE, or the start pose held with status INVALID_INPUT.
 
     What status OK guarantees (``verify``; defaults ``risk="body"``, ``substeps=4``,
-    ``bound="min"``), for the motion executed by linear interpolation in joint space:
+    ``bound="grid"``), for the motion executed by linear interpolation in joint space:
     joint position, velocity and acceleration limits hold; static and self clearance are
     >= 0 at every instant (swept spheres); and at every instant of the dynamic window the
     probability that any robot sphere touches any human sphere is <= 1 - delta under the
@@ -134,7 +134,7 @@ def plan(
     action hypotheses), means and covariances linear between waypoints, a centre's
     deviation from its mean fixed within a sub-interval. The probability is bounded by the
     union bound over all pairs (no independence assumed), each pair by min(eq. 11, the
-    eigen-aligned box bound). ``risk="pair"`` certifies only the paper's eq. 7 (the worst
+    anchored grid bound). ``risk="pair"`` certifies only the paper's eq. 7 (the worst
     single pair); ``substeps=0`` only the waypoints.
     """
     prob, valid = _sanitise(problem, config)

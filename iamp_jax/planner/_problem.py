@@ -188,9 +188,18 @@ class PlannerConfig:
     bound over all robot-sphere x human-sphere pairs of P(any pair touches), each action
     hypothesis clipped at its weight, is <= 1 - delta. "pair": the paper's eq. 7, the
     largest single-pair mixture bound is <= 1 - delta (kept to reproduce its tables)."""
-    bound: str = "min"
-    """Per-pair bound: "min" of eq. 11's volume bound and the eigen-aligned box bound
-    (DESIGN.md 5.13), or "volume" (eq. 11 alone)."""
+    bound: str = "grid"
+    """Per-pair bound: "grid", the minimum of eq. 11's volume bound and the anchored grid
+    bound (``kernels.sphere_grid_bound``: eigen-aligned columns placed where the ball's
+    probability sits, never above the box bound); "min", the minimum of eq. 11 and the
+    eigen-aligned box bound (DESIGN.md 5.13); or "volume" (eq. 11 alone). At the binding
+    pairs of status-ok plans the box bound is a median 50x the truth, the grid bound 1.9x
+    (``grid_cells`` = 8) and 3.5x (4)."""
+    grid_cells: int = 8
+    """Columns per lateral axis of the grid bound in ``verify`` (k^2 per pair)."""
+    cost_grid_cells: int = 4
+    """The same in the optimised cost (a looser, cheaper bound; feasibility is decided by
+    ``verify``'s)."""
     substeps: int = 4
     """Check points per waypoint interval in ``verify`` (continuous time, DESIGN.md 5.14):
     each sub-interval is checked at its midpoint with every sphere grown to cover its
@@ -224,8 +233,12 @@ class PlannerConfig:
             raise ValueError(f"lr_decay must lie in (0, 1], got {self.lr_decay}.")
         if self.risk not in ("body", "pair"):
             raise ValueError(f"risk must be 'body' or 'pair', got {self.risk!r}.")
-        if self.bound not in ("min", "volume"):
-            raise ValueError(f"bound must be 'min' or 'volume', got {self.bound!r}.")
+        if self.bound not in ("grid", "min", "volume"):
+            raise ValueError(f"bound must be 'grid', 'min' or 'volume', got {self.bound!r}.")
+        for name in ("grid_cells", "cost_grid_cells"):
+            k = getattr(self, name)
+            if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+                raise ValueError(f"{name} must be a positive int, got {k!r}.")
         if self.substeps < 0 or self.verify_pairs < 1 or self.active_pairs < 1:
             raise ValueError("substeps must be >= 0 and verify_pairs, active_pairs >= 1.")
         if self.window is not None:

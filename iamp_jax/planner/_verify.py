@@ -38,11 +38,14 @@ What ``verify`` certifies, and under which model:
   check point by ``min(1, sum_c p(c) min(1, sum_pairs P_c(pair)))``; ``risk="pair"``
   bounds the largest single-pair eq. 7 mixture ``min(1, sum_c p(c) min(1, P_c(pair)))``.
   Status ok requires the bound <= 1 - delta at every check point of the dynamic window.
-- **Per-pair bound.** ``bound="min"`` uses min(eq. 11's volume bound, the eigen-aligned
-  box bound) (DESIGN.md 5.13); ``"volume"`` eq. 11 alone. The ``verify_pairs`` pairs that
-  screen highest at a check point get the exact bound; every other pair enters through its
-  screened value ``log V + log N_max - d^2 / (2 ||S||_F)``, which is larger than eq. 11's
-  (so the result is never below the exhaustive evaluation of every pair).
+- **Per-pair bound.** ``bound="grid"`` (the default) uses min(eq. 11's volume bound, the
+  anchored grid bound with ``config.grid_cells`` columns per lateral axis,
+  ``kernels/_grid.py``); ``"min"`` min(eq. 11, the eigen-aligned box bound) (DESIGN.md
+  5.13); ``"volume"`` eq. 11 alone. The ``verify_pairs`` pairs that screen highest at a
+  check point get the exact bound; every other pair enters through its screened value
+  (with box factors, ``log_box_screen_pairs``, never below the box bound; for
+  ``"volume"``, ``log V + log N_max - d^2 / (2 ||S||_F)``, never below eq. 11's), so the
+  result is never below the exhaustive evaluation of every pair.
 """
 
 from __future__ import annotations
@@ -55,7 +58,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..kernels import CovFactors, box_factors, cov_factors, log_bound_pairs, log_box_bound_pairs
+from ..kernels import (
+    CovFactors,
+    box_factors,
+    cov_factors,
+    log_bound_pairs,
+    log_box_bound_pairs,
+    log_box_screen_pairs,
+    log_grid_bound_pairs,
+)
 from ..kernels._collision import _LOG_2PI
 from ..kernels._geometry import sq_dist
 from ._problem import PlannerConfig, PlanningProblem
@@ -329,14 +340,21 @@ def pair_factors(covs, config: PlannerConfig):
     return cov_factors(covs), (None if config.bound == "volume" else box_factors(covs))
 
 
-def pair_log_bounds(mu, vol: CovFactors, box, center, radius, config: PlannerConfig, iters):
-    """Per-hypothesis log bound (A, ...) of pairs: eq. 11's volume bound, or its minimum
-    with the box bound. mu (A, ..., 3); vol / box factors (A, ...); center (..., 3);
-    radius (...,)."""
+def pair_log_bounds(
+    mu, vol: CovFactors, box, center, radius, config: PlannerConfig, iters: int, cells: int
+):
+    """Per-hypothesis log bound (A, ...) of pairs (``config.bound``): eq. 11's volume
+    bound, or its minimum with the box bound ("min") or with the anchored grid bound of
+    ``cells`` columns per lateral axis ("grid", ``kernels._grid``). mu (A, ..., 3); vol /
+    box factors (A, ...); center (..., 3); radius (...,)."""
     lb = log_bound_pairs(mu, vol, center[None], radius[None], iters=iters)
-    if box is not None:
-        lb = jnp.minimum(lb, log_box_bound_pairs(mu, box, center[None], radius[None]))
-    return lb
+    if box is None:
+        return lb
+    if config.bound == "grid":
+        other = log_grid_bound_pairs(mu, box, center[None], radius[None], k=cells)
+    else:
+        other = log_box_bound_pairs(mu, box, center[None], radius[None])
+    return jnp.minimum(lb, other)
 
 
 def log_peak(vol: CovFactors):
@@ -353,11 +371,17 @@ def take_pairs(x, hi):
     return jnp.take_along_axis(x, idx, axis=2)
 
 
-def _screen(mu, vol: CovFactors, center, radius):
-    """Per-hypothesis screened log bound (A, N, R, H) >= eq. 11's log bound.
+def _screen(mu, vol: CovFactors, box, center, radius):
+    """Per-hypothesis screened log bound (A, N, R, H), never below the pair's exact bound.
 
-    Every point of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
-    ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``."""
+    With ``box`` factors: ``log_box_screen_pairs``, the box bound with Mills-ratio tails,
+    which is >= the box bound >= the grid bound. Without (``bound="volume"``): every point
+    of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
+    ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``, so
+    ``log V + log N_max - d^2 / (2 ||S||_F)`` is >= eq. 11's log bound."""
+    if box is not None:
+        f = jax.tree_util.tree_map(lambda x: x[:, :, None], box)  # (A, N, 1, H)
+        return log_box_screen_pairs(mu[:, :, None], f, center[None, :, :, None], radius[None])
     log_n = log_peak(vol)  # (A, N, H)
     dist = jnp.sqrt(sq_dist(mu[:, :, None], center[None, :, :, None]) + 1e-12)
     d = jnp.maximum(dist - radius[None], 0.0)  # (A, N, R, H)
@@ -374,7 +398,7 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     H = cp.human_radii.shape[1]
     vol, box = pair_factors(cp.human_covs, config)  # entries (A, N, H)
     radius = S[:, :, None, 3] + cp.human_radii[:, None, :]  # (N, R, H)
-    screen = _screen(cp.human_means, vol, S[..., :3], radius)  # (A, N, R, H)
+    screen = _screen(cp.human_means, vol, box, S[..., :3], radius)  # (A, N, R, H)
     screen = screen.reshape(screen.shape[0], N, R * H)
     k = min(config.verify_pairs, R * H)
     screened = jnp.exp(jnp.minimum(screen, 0.0))  # (A, N, R H) each hypothesis clipped at 1
@@ -387,7 +411,9 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     vol_k, box_k = gather(vol), (None if box is None else gather(box))
     o_k = jnp.take_along_axis(S, ri[..., None], axis=1)  # (N, k, 4)
     r_k = jnp.take_along_axis(radius.reshape(N, R * H), idx, axis=1)  # (N, k)
-    lb = pair_log_bounds(mu_k, vol_k, box_k, o_k[..., :3], r_k, config, config.verify_iters)
+    lb = pair_log_bounds(
+        mu_k, vol_k, box_k, o_k[..., :3], r_k, config, config.verify_iters, config.grid_cells
+    )
     exact = jnp.exp(jnp.minimum(lb, 0.0))  # (A, N, k), each hypothesis clipped at 1
     chosen = jnp.zeros((N, R * H), bool).at[jnp.arange(N)[:, None], idx].set(True)
     rest = jnp.where(chosen[None], 0.0, screened)  # (A, N, R H)

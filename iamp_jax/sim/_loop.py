@@ -145,6 +145,7 @@ class LoopConfig:
             n_iters=40,
             window=(0, 9),
             risk="pair",
+            bound="min",
             learning_rate=0.2,
             lr_decay=0.05,
             covariant=True,
@@ -158,7 +159,10 @@ class LoopConfig:
     cm above the table at picks and places, and the check between waypoints is stricter
     than the cost at them); every step runs all 40 iterations (no early stopping: the Table I/II
     figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
-    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. With the
+    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. ``bound="min"``
+    (eq. 11 and the box bound) is the bound the Tables I/II figures were measured with; the
+    tighter default grid bound makes a plan about 3x slower (issue 9/12) and is not yet
+    measured in the loop. With the
     covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
     21.5 to 7.4 and 13.2 with prediction (seeds 0 and 1), and over Table I without
     prediction from 2.8-6.4 to 0.7-2.3."""
