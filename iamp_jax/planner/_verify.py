@@ -43,7 +43,7 @@ What ``verify`` certifies, and under which model:
   ``kernels/_grid.py``); ``"min"`` min(eq. 11, the eigen-aligned box bound) (DESIGN.md
   5.13); ``"volume"`` eq. 11 alone. The ``verify_pairs`` pairs that screen highest at a
   check point get the exact bound; every other pair enters through its screened value
-  (with box factors, ``log_box_screen_pairs``, never below the box bound; for
+  (for ``"grid"``, ``log_box_screen_pairs``, never below the box bound; for ``"min"`` and
   ``"volume"``, ``log V + log N_max - d^2 / (2 ||S||_F)``, never below eq. 11's), so the
   result is never below the exhaustive evaluation of every pair.
 """
@@ -374,11 +374,13 @@ def take_pairs(x, hi):
 def _screen(mu, vol: CovFactors, box, center, radius):
     """Per-hypothesis screened log bound (A, N, R, H), never below the pair's exact bound.
 
-    With ``box`` factors: ``log_box_screen_pairs``, the box bound with Mills-ratio tails,
-    which is >= the box bound >= the grid bound. Without (``bound="volume"``): every point
-    of the ball is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
+    With ``box`` factors (``bound="grid"``): ``log_box_screen_pairs``, the box bound with
+    Mills-ratio tails, which is >= the box bound >= the grid bound. Otherwise
+    (``"min"``, ``"volume"``, as measured before the grid bound): every point of the ball
+    is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
     ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``, so
-    ``log V + log N_max - d^2 / (2 ||S||_F)`` is >= eq. 11's log bound."""
+    ``log V + log N_max - d^2 / (2 ||S||_F)`` is >= eq. 11's log bound (and the box
+    bound is not needed for it)."""
     if box is not None:
         f = jax.tree_util.tree_map(lambda x: x[:, :, None], box)  # (A, N, 1, H)
         return log_box_screen_pairs(mu[:, :, None], f, center[None, :, :, None], radius[None])
@@ -398,7 +400,8 @@ def human_bound(cp: CheckPoints, problem: PlanningProblem, config: PlannerConfig
     H = cp.human_radii.shape[1]
     vol, box = pair_factors(cp.human_covs, config)  # entries (A, N, H)
     radius = S[:, :, None, 3] + cp.human_radii[:, None, :]  # (N, R, H)
-    screen = _screen(cp.human_means, vol, box, S[..., :3], radius)  # (A, N, R, H)
+    screen_box = box if config.bound == "grid" else None
+    screen = _screen(cp.human_means, vol, screen_box, S[..., :3], radius)  # (A, N, R, H)
     screen = screen.reshape(screen.shape[0], N, R * H)
     k = min(config.verify_pairs, R * H)
     screened = jnp.exp(jnp.minimum(screen, 0.0))  # (A, N, R H) each hypothesis clipped at 1
