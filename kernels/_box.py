@@ -203,6 +203,13 @@ def log_box_bound_pairs(mu, factors: BoxFactors, center, radius):
     Returns:
       (...,) log bound (<= 0; -inf where a zero-variance coordinate misses the cube).
     """
+    return _log_box(*_broadcast_pairs(mu, factors, center, radius))
+
+
+def _broadcast_pairs(mu, factors, center, radius):
+    """The pair kernels' inputs broadcast to one batch shape: ``(mu, factors, center,
+    radius)``, with gradients stopped at the factors and the radius. Raises for means or
+    centres that do not end in a 3-vector."""
     mu, center = jnp.asarray(mu), jnp.asarray(center)
     if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
         raise ValueError(
@@ -213,9 +220,9 @@ def log_box_bound_pairs(mu, factors: BoxFactors, center, radius):
         shape = jnp.broadcast_shapes(shape, jnp.shape(leaf))
     mu = jnp.broadcast_to(mu, (*shape, 3))
     center = jnp.broadcast_to(center, (*shape, 3))
-    radius = jnp.broadcast_to(lax.stop_gradient(radius), shape)
+    radius = jnp.broadcast_to(lax.stop_gradient(jnp.asarray(radius, mu.dtype)), shape)
     f = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(lax.stop_gradient(x), shape), factors)
-    return _log_box(mu, f, center, radius)
+    return mu, f, center, radius
 
 
 def log_box_screen_pairs(mu, factors: BoxFactors, center, radius):

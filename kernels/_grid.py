@@ -59,7 +59,7 @@ import numpy as np
 from jax import lax
 from jax.scipy.special import logsumexp, ndtr, ndtri
 
-from ._box import BoxFactors, _inputs, _log_interval, _project, box_factors
+from ._box import BoxFactors, _broadcast_pairs, _inputs, _log_interval, _project, box_factors
 
 __all__ = [
     "GRID_CELLS",
@@ -97,10 +97,9 @@ def _lagrange(m, s, r, iters: int = _LAM_ITERS):
     return jnp.where(nm > r, lam, 0.0)
 
 
-def _axes(m, s, lam) -> tuple:
-    """The eigen-axis indices (...,) of (a, b, c): ``c`` the chord axis, ``a, b`` the
-    lateral ones (module docstring)."""
-    y = [mi / (1.0 + lam * si * si) for mi, si in zip(m, s)]
+def _axes(y, s, lam) -> tuple:
+    """The eigen-axis indices (...,) of (a, b, c) from the anchor ``y*`` (3-tuple):
+    ``c`` the chord axis, ``a, b`` the lateral ones (module docstring)."""
     score = [jnp.where(lam > 0, jnp.abs(yi), -si) for yi, si in zip(y, s)]
     c = jnp.argmax(jnp.stack(score, -1), axis=-1)
     return ((c + 1) % 3, (c + 2) % 3, c)
@@ -153,8 +152,8 @@ def _layout(m, s, r, k: int) -> _Layout:
     sg = lax.stop_gradient
     m = tuple(sg(x) for x in m)
     lam = _lagrange(m, s, r)
-    order = _axes(m, s, lam)
     y = [mi / (1.0 + lam * si * si) for mi, si in zip(m, s)]
+    order = _axes(y, s, lam)
     ya, yb = (_pick(y, o) for o in order[:2])
     sa, sb = (_pick(s, o) for o in order[:2])
     return _Layout(order, sg(_edges(ya, sa, lam, r, k)), sg(_edges(yb, sb, lam, r, k)))
@@ -207,20 +206,7 @@ def log_grid_bound_pairs(mu, factors: BoxFactors, center, radius, *, k: int = GR
     Returns:
       (...,) log bound, never below ``log P(||c - center|| <= radius)`` (up to rounding).
     """
-    k = _check_k(k)
-    mu, center = jnp.asarray(mu), jnp.asarray(center)
-    if mu.shape[-1:] != (3,) or center.shape[-1:] != (3,):
-        raise ValueError(
-            f"mu and center must end in a 3-vector, got {mu.shape} and {center.shape}."
-        )
-    shape = jnp.broadcast_shapes(mu.shape[:-1], center.shape[:-1], jnp.shape(radius))
-    for leaf in jax.tree_util.tree_leaves(factors):
-        shape = jnp.broadcast_shapes(shape, jnp.shape(leaf))
-    mu = jnp.broadcast_to(mu, (*shape, 3))
-    center = jnp.broadcast_to(center, (*shape, 3))
-    radius = jnp.broadcast_to(lax.stop_gradient(jnp.asarray(radius, mu.dtype)), shape)
-    f = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(lax.stop_gradient(x), shape), factors)
-    return _log_grid(mu, f, center, radius, k)
+    return _log_grid(*_broadcast_pairs(mu, factors, center, radius), _check_k(k))
 
 
 def sphere_grid_bound(mu, cov, center, radius, *, k: int = GRID_CELLS):

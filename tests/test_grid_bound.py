@@ -200,3 +200,20 @@ def test_bad_k_and_inputs():
         kernels.sphere_grid_bound([0.3, 0, 0], [0.01] * 3, [0, 0, 0], -0.1)
     with pytest.raises(ValueError):
         kernels.sphere_grid_bound([np.nan, 0, 0], [0.01] * 3, [0, 0, 0], 0.1)
+
+
+def test_planner_config_validates_the_grid_settings():
+    from iamp_jax.planner import PlannerConfig
+
+    with pytest.raises(ValueError, match="bound must be 'grid', 'min' or 'volume'"):
+        PlannerConfig(bound="staircase")
+    for name in ("grid_cells", "cost_grid_cells"):
+        for bad in (0, 2.5, True):
+            with pytest.raises(ValueError, match=f"{name} must be a positive int"):
+                PlannerConfig(**{name: bad})
+
+
+def test_pair_kernel_shape_errors():
+    f = kernels.box_factors(np.full(3, 0.01))
+    with pytest.raises(ValueError, match="3-vector"):
+        kernels.log_grid_bound_pairs(np.zeros(2), f, np.zeros(3), 0.1)

@@ -29,6 +29,14 @@ from ._verify import moving_index
 __all__ = ["monte_carlo_collision"]
 
 
+def _overlap_fraction(x, spheres, radii):
+    """Fraction of the samples x (n, H, 3) of human sphere centres in which any robot
+    sphere (R, 4) overlaps any human sphere (radii (H,))."""
+    d2 = jnp.sum((x[:, None] - spheres[None, :, None, :3]) ** 2, -1)  # (n, R, H)
+    reach = (spheres[None, :, None, 3] + radii) ** 2
+    return jnp.mean(jnp.any(d2 <= reach, axis=(1, 2)))
+
+
 @functools.partial(jax.jit, static_argnames="n")
 def _any_hit(key, w, mu, chol, spheres, radii, n: int):
     """(N,) P(any overlap) at N times; w (A,), mu (N, A, H, 3), chol (N, A, H, 3, 3),
@@ -40,9 +48,7 @@ def _any_hit(key, w, mu, chol, spheres, radii, n: int):
         a = jax.random.choice(ka, w.shape[0], (n,), p=w / jnp.sum(w))
         z = jax.random.normal(kz, (n,) + m.shape[1:], m.dtype)
         x = m[a] + jnp.einsum("nhij,nhj->nhi", c[a], z)  # (n, H, 3)
-        d2 = jnp.sum((x[:, None] - sph[None, :, None, :3]) ** 2, -1)  # (n, R, H)
-        reach = (sph[None, :, None, 3] + radii) ** 2
-        return jnp.mean(jnp.any(d2 <= reach, axis=(1, 2)))
+        return _overlap_fraction(x, sph, radii)
 
     keys = jax.random.split(key, mu.shape[0])
     return jax.lax.map(one, (keys, mu, chol, spheres)) * jnp.sum(w)
@@ -60,9 +66,7 @@ def _any_hit_joints(key, w, mu, sd, ja, jb, u, spheres, radii, n: int):
         a = jax.random.choice(ka, w.shape[0], (n,), p=w / jnp.sum(w))
         z = m[a] + s[a] * jax.random.normal(kz, (n,) + m.shape[1:], m.dtype)  # (n, J, 3)
         x = (1 - uu) * z[:, ja] + uu * z[:, jb]  # (n, H, 3)
-        d2 = jnp.sum((x[:, None] - sph[None, :, None, :3]) ** 2, -1)  # (n, R, H)
-        reach = (sph[None, :, None, 3] + radii) ** 2
-        return jnp.mean(jnp.any(d2 <= reach, axis=(1, 2)))
+        return _overlap_fraction(x, sph, radii)
 
     keys = jax.random.split(key, mu.shape[0])
     return jax.lax.map(one, (keys, mu, sd, spheres)) * jnp.sum(w)
