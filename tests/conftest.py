@@ -1,12 +1,12 @@
-"""Shared fixtures: float64 switch, seeded generators, the shared data folder; an opt-in
-compilation cache per test session (IAMP_TEST_CACHE=1)."""
+"""Shared fixtures (float64 switch, seeded generators) and session settings: XLA flags,
+an opt-in compilation cache per test session (IAMP_TEST_CACHE=1). Shared helpers that
+tests import live in helpers.py."""
 
 from __future__ import annotations
 
 import os
 import shutil
 import tempfile
-from pathlib import Path
 
 # One persistent compilation cache per session, shared by the xdist workers and by the
 # subprocesses and notebook kernels they start (they inherit the environment): a program
@@ -46,8 +46,6 @@ if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ:
     )
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 def pytest_unconfigure(config):
     if os.environ.get("IAMP_TEST_CACHE_OWNER") == str(os.getpid()):
@@ -77,14 +75,6 @@ def _release_compiled_programs():
         jax.clear_caches()
 
 
-def shared_data_dir() -> Path | None:
-    """The project's shared data folder (beside the checkout), if present."""
-    for cand in (REPO.parent / "shared" / "data", REPO / "shared" / "data"):
-        if cand.is_dir():
-            return cand
-    return None
-
-
 @pytest.fixture
 def x64():
     """Run a test with float64 enabled, restoring the previous setting afterwards."""
@@ -95,18 +85,3 @@ def x64():
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
-
-
-def sktime_dataset(name: str):
-    """(X_train, y_train, X_test, y_test) of a UCR/UEA set bundled in the sktime wheel."""
-    import importlib.util
-
-    from iamp_jax.human import load_ts
-
-    spec = importlib.util.find_spec("sktime")
-    if spec is None:
-        pytest.skip("sktime is not installed")
-    root = Path(spec.submodule_search_locations[0]) / "datasets" / "data" / name
-    Xtr, ytr = load_ts(root / f"{name}_TRAIN.ts")
-    Xte, yte = load_ts(root / f"{name}_TEST.ts")
-    return Xtr, ytr, Xte, yte

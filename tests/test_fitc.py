@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import shared_data_dir
+from helpers import DATA
 from iamp_jax import kernels
 
 
@@ -79,12 +79,10 @@ def test_multi_output_equals_per_column(x64, problem):
 
 
 def test_snelson_gpflow_reference(x64):
-    data = shared_data_dir()
-    if data is None or not (data / "snelson").is_dir():
-        pytest.skip("shared Snelson data not available")
-    X = np.loadtxt(data / "snelson" / "snelson_train_inputs.dat")
-    Y = np.loadtxt(data / "snelson" / "snelson_train_outputs.dat")
-    Xs = np.loadtxt(data / "snelson" / "snelson_test_inputs.dat")
+    snelson = DATA / "snelson"  # Snelson & Ghahramani's toy set (tests/data/README.md)
+    X = np.loadtxt(snelson / "snelson_train_inputs.dat")
+    Y = np.loadtxt(snelson / "snelson_train_outputs.dat")
+    Xs = np.loadtxt(snelson / "snelson_test_inputs.dat")
     assert len(X) == 200 and len(Xs) == 301
     Z = np.linspace(X.min(), X.max(), 15)
     lml = kernels.fitc_log_marginal_likelihood(

@@ -1,4 +1,4 @@
-"""Import vector machine on real human-motion data from the sktime wheel (DESIGN.md 7)."""
+"""Import vector machine on real human-motion data from the sktime wheel (docs/design.md §7)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from sklearn.svm import SVC
 
-from conftest import sktime_dataset
+from helpers import sktime_dataset
 from iamp_jax import kernels
 from iamp_jax.predict import IVM, ivm_predict_proba
 
