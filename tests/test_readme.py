@@ -1,7 +1,10 @@
-"""The README's quick start and examples stay true."""
+"""The README's quick start and example stay true: the commands CI runs, the links, and
+what the example prints."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 
 import pytest
@@ -25,9 +28,35 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_command():
     assert re.search(rf"^run_pytest {re.escape(args)}$", ci, flags=re.M), args
 
 
-@pytest.mark.slow
-def test_python_examples_run():
+def test_readme_is_short_and_its_links_resolve():
+    assert len(README.splitlines()) <= 200
+    for target in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", README):
+        if "://" in target:
+            continue
+        assert (REPO / target).exists(), target
+
+
+def _run_examples() -> list[str]:
     blocks = re.findall(r"```python\n(.*?)```", README, flags=re.S)
     assert blocks
-    for code in blocks:
-        exec(compile(code, "README.md", "exec"), {})
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        for code in blocks:
+            exec(compile(code, "README.md", "exec"), {})
+    return out.getvalue().splitlines()
+
+
+@pytest.mark.slow
+def test_python_examples_print_what_they_say():
+    lines = _run_examples()
+    assert len(lines) == 3, lines
+    # ok, <= 1 - delta = 0.05
+    status, bound = lines[0].split()
+    assert status == "ok"
+    assert 0.0 <= float(bound) <= 0.05
+    # (16, 7), table clearance in m (>= 0: the plan does not touch the table)
+    shape, clearance = lines[1].rsplit(" ", 1)
+    assert shape == "(16, 7)"
+    assert float(clearance) >= 0.0
+    # True 0.0: the plan itself was ok
+    assert lines[2] == "True 0.0"

@@ -15,7 +15,7 @@ go and returns to rest (the narrow preset: carries it back to rest).
 The other hand idles throughout. Elbows follow from two-link inverse kinematics with a
 natural swivel. The torso leans towards far objects.
 
-Parameters and their sources (DESIGN.md 6):
+Parameters and their sources (docs/design.md §6):
 - Body. Segment lengths are fractions of height H: upper arm 0.186, forearm 0.146, hand
   0.108, shoulder width 0.259, head 0.130 (Winter's anthropometric tables). H is drawn from
   ``height_range``, default 1.55-1.90 m.
@@ -678,7 +678,7 @@ def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides
       ``lift_scale``, ``peak_time``, ``hesitation`` probability, per-hand
       ``rest_offset``; m, s and fractions as in ``TableTaskConfig``).
 
-    Example:
+    Examples:
       >>> from iamp_jax.human import synthetic
       >>> db = synthetic.table_task(n_subjects=2, demos_per_subject=1, seed=0)
       >>> db.action_names

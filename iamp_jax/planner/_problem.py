@@ -334,7 +334,8 @@ class PlanningProblem:
 
         Args:
           robot: the arm.
-          q_start, q_goal: (dof,) configurations inside the joint limits, rad.
+          q_start: (dof,) start configuration inside the joint limits, rad.
+          q_goal: (dof,) goal configuration inside the joint limits, rad.
           duration: trajectory duration when ``times`` is not given, s.
           n_waypoints: T, when ``times`` is not given (must match ``PlannerConfig``).
           times: (T,) increasing waypoint times, s.

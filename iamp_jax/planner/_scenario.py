@@ -41,7 +41,8 @@ def crossing_problem(
 
     Args:
       robot: default the bundled iiwa14 (base at the origin, table top at z = 0).
-      n_waypoints, duration: the trajectory.
+      n_waypoints: waypoints of the trajectory.
+      duration: duration of the trajectory, s.
       delta: confidence level.
       sigma: per-axis standard deviation of the forearm's sphere centres, m.
       n_actions: action hypotheses; hypothesis c shifts the forearm 8 cm along y per step

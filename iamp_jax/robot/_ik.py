@@ -100,7 +100,8 @@ def ik(
         ending nearest to it is returned.
       iters: damped least-squares steps.
       damping: lambda, m.
-      tol_position, tol_rotation: success tolerances (m, rad).
+      tol_position: success tolerance on the position, m.
+      tol_rotation: success tolerance on the orientation (the true angle), rad.
 
     Returns:
       IKResult with a leading N axis when ``position`` is (N, 3).
