@@ -1,4 +1,4 @@
-"""Tightness and speed of the rigorous Gaussian-vs-ball bounds (DESIGN.md 5.13, 8).
+"""Tightness and speed of the rigorous Gaussian-vs-ball bounds (docs/design.md §5.13, 8).
 
 Tightness: on close encounters (r 8-20 cm, sigma 2-15 cm, random rotations, centre 0-10 cm
 outside the ball) each bound's ratio to a Monte Carlo truth (median, p10, p90, min; min must

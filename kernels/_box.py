@@ -1,4 +1,4 @@
-"""Eigen-aligned box and staircase bounds on Gaussian-vs-ball collision (DESIGN.md 5.13).
+"""Eigen-aligned box and staircase bounds on Gaussian-vs-ball collision (docs/design.md §5.13).
 
 A sphere centre ``c ~ N(mu, S)`` hits a fixed ball (centre ``o``, radius ``r``) when
 ``||c - o|| <= r``. Three rigorous upper bounds on ``P = P(||c - o|| <= r)`` live here,
@@ -189,7 +189,7 @@ def log_box_bound_pairs(mu, factors: BoxFactors, center, radius):
     """Unclipped log of the eigen-aligned box bound for broadcast batches of pairs.
 
     ``log prod_i [Phi((r - m_i)/s_i) - Phi((-r - m_i)/s_i)]``, ``m = U^T (mu - center)``
-    (DESIGN.md 5.13), stable for tiny probabilities. The planner's kernel, with the
+    (docs/design.md §5.13), stable for tiny probabilities. The planner's kernel, with the
     conventions of ``log_bound_pairs``: factors are computed once (``box_factors``), and
     gradients flow to ``mu`` and ``center`` only (``factors`` and ``radius`` are constants).
     The gradient is finite everywhere, ``mu == center`` included.
@@ -266,7 +266,7 @@ def _inputs(mu, cov, center, radius):
 def sphere_box_bound(mu, cov, center, radius):
     """Eigen-aligned box bound on ``P(||c - center|| <= radius)``, ``c ~ N(mu, cov)``.
 
-    DESIGN.md 5.13: the ball lies in the cube of side ``2 radius`` aligned with the
+    docs/design.md §5.13: the ball lies in the cube of side ``2 radius`` aligned with the
     covariance's eigenvectors, where the coordinates are independent. Never below the true
     probability (up to rounding); singular covariances are handled exactly.
 
@@ -393,7 +393,9 @@ def _log_method(mu, cov, center, radius, method: str, iters: int):
 def body_collision_bound(
     robot_spheres, weights, means, covs, radii, *, method: str = "min", iters: int = NEWTON_ITERS
 ):
-    """Union bound on P(any robot sphere touches any human sphere) at one time (DESIGN 5.7).
+    """Union bound on P(any robot sphere touches any human sphere) at one time.
+
+    docs/design.md §5.7.
 
     ``min(1, sum_a w_a min(1, sum_{r,h} b_{a,r,h}))`` where ``b_{a,r,h}`` is the pair bound
     (of ``method``, clipped at 1) of robot sphere ``r`` and human sphere ``h`` under action
@@ -410,7 +412,7 @@ def body_collision_bound(
       means: (A, H, 3) human sphere centre means per action, m, or (A, T, H, 3).
       covs: (A, H, 3, 3) or (A, H, 3) covariances, m^2 (or with T after A).
       radii: (H,) human sphere radii, m.
-      method: "volume" (eq. 11), "box" (DESIGN 5.13), "min" (the smaller; default) or
+      method: "volume" (eq. 11), "box" (docs/design.md §5.13), "min" (the smaller; default) or
         "grid" (the smaller of eq. 11 and the anchored grid bound, ``_grid.py``).
       iters: Newton iterations of the volume bound (static).
 

@@ -1,6 +1,6 @@
 """Upper bound on the probability that a Gaussian-centred sphere hits another sphere.
 
-Paper eqs. 10-11 and Lemma 1, with the decisions of DESIGN.md 5.1-5.2. A human sphere
+Paper eqs. 10-11 and Lemma 1, with the decisions of docs/design.md §5.1-5.2. A human sphere
 centre ``c ~ N(mu, S)`` collides with a robot sphere at ``o`` when ``||c - o|| <= r`` with
 ``r = r_robot + r_human``. Then
 
@@ -13,7 +13,7 @@ a typo). If ``||mu - o|| <= r`` then ``x_max = mu``. Otherwise ``x_max = o + v(l
 
 the Tikhonov path of the paper (``(S^-1 + lambda I)^-1 (S^-1 mu + lambda o)``, rewritten).
 
-Closed-form 3x3 algebra, no LAPACK (DESIGN.md 8). For a 3x3 matrix,
+Closed-form 3x3 algebra, no LAPACK (docs/design.md §8). For a 3x3 matrix,
 ``adj(I + lambda S) = I + lambda (tr(S) I - S) + lambda^2 adj(S)`` and
 ``det(I + lambda S) = 1 + lambda tr S + lambda^2 tr adj S + lambda^3 det S``, so ``v`` is a
 vector quadratic over a scalar cubic in lambda. The secular equation
@@ -293,7 +293,7 @@ def sphere_collision_bound(mu, cov, center, radius, *, iters: int = NEWTON_ITERS
 
 METHODS = ("volume", "box", "min", "grid")
 """Pair bounds accepted by ``method=``: eq. 11's volume bound, the eigen-aligned box bound
-(DESIGN.md 5.13, ``_box.py``), their minimum (the default), and the minimum of eq. 11 and
+(docs/design.md §5.13, ``_box.py``), their minimum (the default), and the minimum of eq. 11 and
 the anchored grid bound (``_grid.py``, ``GRID_CELLS`` columns per lateral axis)."""
 
 
@@ -329,7 +329,7 @@ def mixture_collision_bound(
       center: (3,) fixed sphere centre, m.
       radius: () sum of radii, m.
       iters: Newton iterations (static).
-      method: pair bound: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (the smaller
+      method: pair bound: "volume" (eq. 11), "box" (docs/design.md §5.13), "min" (the smaller
         of the two rigorous bounds; default) or "grid" (eq. 11 and the anchored grid bound).
 
     Returns:
@@ -401,7 +401,7 @@ def collision_bound_matrix(
       covs: (A, H, 3, 3) or (A, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
-      method: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (default) or "grid".
+      method: "volume" (eq. 11), "box" (docs/design.md §5.13), "min" (default) or "grid".
 
     Returns:
       (R, H) bounds in [0, 1].
@@ -431,7 +431,7 @@ def max_collision_bound(
       covs: (A, T, H, 3, 3) or (A, T, H, 3) covariances, m^2.
       radii: (H,) human sphere radii, m.
       iters: Newton iterations (static).
-      method: "volume" (eq. 11), "box" (DESIGN.md 5.13), "min" (default) or "grid".
+      method: "volume" (eq. 11), "box" (docs/design.md §5.13), "min" (default) or "grid".
 
     Returns:
       ``(bound, argmax)``: bound (T,) in [0, 1]; argmax (T, 2) int, the (robot sphere,

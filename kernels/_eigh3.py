@@ -1,6 +1,6 @@
 """Closed-form eigendecomposition of batches of symmetric 3x3 matrices (no LAPACK).
 
-Batched LAPACK ``eigh`` runs one matrix per call on CPU (DESIGN.md 8), so the box bound uses
+Batched LAPACK ``eigh`` runs one matrix per call on CPU (docs/design.md §8), so the box bound uses
 this elementwise kernel instead. Inputs and outputs are struct-of-arrays: six (...,) entry
 arrays in, three eigenvalues and nine eigenvector entries out.
 

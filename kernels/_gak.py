@@ -11,7 +11,7 @@ domain, row-normalised, with an exact fallback to the log domain for any tile wh
 would leave float32's normal range (``_rows``). Longer series run in the log domain over
 anti-diagonals (``align(..., soft=True)``). Neither underflows nor overflows. The kernel is
 positive definite for this local kernel (Cuturi, "Fast global alignment kernels", ICML
-2011), which the IVM relies on (DESIGN.md 5.3).
+2011), which the IVM relies on (docs/design.md §5.3).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Eigen-aligned box, staircase and min bounds (DESIGN.md 5.13) against Monte Carlo and exact
+"""Eigen-aligned box, staircase and min bounds (docs/design.md §5.13) against Monte Carlo and exact
 references; the closed-form 3x3 eigensolver against numpy."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def cov_from(Q, sig):
 
 
 def near_case(rng):
-    """DESIGN.md 8 regime: r 8-20 cm, sigma 2-15 cm, rotated, centre 0-10 cm outside."""
+    """docs/design.md §8 regime: r 8-20 cm, sigma 2-15 cm, rotated, centre 0-10 cm outside."""
     S = cov_from(rotation(rng), rng.uniform(0.02, 0.15, 3))
     r = rng.uniform(0.08, 0.20)
     u = rng.normal(size=3)

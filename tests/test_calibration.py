@@ -1,4 +1,4 @@
-"""Calibrated prediction (DESIGN.md 5.15): the predicted Gaussians cover the true future.
+"""Calibrated prediction (docs/design.md §5.15): the predicted Gaussians cover the true future.
 
 A small predictor is trained on a few synthetic subjects (its variance scales are fitted
 on one of them, held out inside ``fit``) and scored on other, held-out subjects.

@@ -31,7 +31,7 @@ def mc_probability(rng, mu, S, o, r, n=40_000):
 
 
 def near_case(rng):
-    """The DESIGN.md 8 regime: r 8-20 cm, sigma 2-15 cm, mu just outside the sphere."""
+    """The docs/design.md §8 regime: r 8-20 cm, sigma 2-15 cm, mu just outside the sphere."""
     S = random_cov(rng)
     r = rng.uniform(0.08, 0.20)
     u = rng.normal(size=3)

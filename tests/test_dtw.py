@@ -1,4 +1,4 @@
-"""DTW against tslearn and dtaidistance (DESIGN.md 7), plus transform tests."""
+"""DTW against tslearn and dtaidistance (docs/design.md §7), plus transform tests."""
 
 from __future__ import annotations
 

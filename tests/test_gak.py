@@ -1,4 +1,4 @@
-"""Global alignment kernel against tslearn (DESIGN.md 7); PSD and log-domain stability."""
+"""Global alignment kernel against tslearn (docs/design.md §7); PSD and log-domain stability."""
 
 from __future__ import annotations
 

@@ -64,7 +64,7 @@ def test_bad_times_are_refused():
         human_spheres(_prediction(), KINECT_UPPER_10, np.zeros((2, 2)))
 
 
-# ---- the sphere set covers every body capsule (DESIGN.md 5.5, chain rule) -------------
+# ---- the sphere set covers every body capsule (docs/design.md §5.5, chain rule) -------------
 
 
 def _capsule_points(za, zb, r, n, rng):

@@ -269,7 +269,7 @@ def test_infeasible_is_reported_and_brakes(problem):
 
 @pytest.mark.slow
 def test_starts_shard_over_devices():
-    """DESIGN.md 5.11 on CPU: 4 forced host devices, the starts sharded with shard_map."""
+    """docs/design.md §5.11 on CPU: 4 forced host devices, the starts sharded with shard_map."""
     import os
     import subprocess
     import sys

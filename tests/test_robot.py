@@ -1,4 +1,4 @@
-"""Robot FK against MuJoCo C and the ROS-Industrial iiwa URDF (DESIGN.md 7)."""
+"""Robot FK against MuJoCo C and the ROS-Industrial iiwa URDF (docs/design.md §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The calibrated synthetic demonstrator (DESIGN.md 6 figures)."""
+"""The calibrated synthetic demonstrator (docs/design.md §6 figures)."""
 
 from __future__ import annotations
 

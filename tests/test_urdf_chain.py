@@ -1,6 +1,6 @@
 """Robot.from_urdf on URDFs as they come: the arm chain of a mobile manipulator, locked,
 prismatic, continuous and mimic joints, missing meshes; FK against pytorch-kinematics on
-the real URDFs shipped in rtb-data (DESIGN.md 7); the Fetch MoveIt limits."""
+the real URDFs shipped in rtb-data (docs/design.md §7); the Fetch MoveIt limits."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ the blocks):
   window, one-sided at its edges;
 - hand-to-object offsets (world positions of the hands minus the objects).
 
-DESIGN.md 5.16: features are computed from the window alone, identically in training
+docs/design.md §5.16: features are computed from the window alone, identically in training
 (``windows``) and online use (``window_features``, which ``IntentionPredictor.predict``
 calls). Untracked joints are filled by interpolation inside the window
 (``fill_invalid``), so the training features of a window never see the frames after it;
@@ -162,7 +162,7 @@ def window_features(
     """Features of one window from its own frames only: fill, then ``frame_features``.
 
     This one function serves training (``windows``) and online prediction, so the two
-    are identical by construction (DESIGN.md 5.16).
+    are identical by construction (docs/design.md §5.16).
 
     Args:
       positions: (n_p, J, 3) positions, m (any finite values where untracked).

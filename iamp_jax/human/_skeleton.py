@@ -13,13 +13,13 @@ worst-case length ``L_max`` (``Skeleton.segment_max_lengths``); the count is
 ``k = ceil(L_max / r) + 1`` (spacing at most r) and the radius is computed for L_max,
 ``sqrt(r^2 + (L_max / (2 (k - 1)))^2)``, at most ``1.118 r``. Any pose whose segments are
 no longer than L_max is then covered, whatever the subject. The presets take L_max from
-the DESIGN.md body fractions (upper arm 0.186 H, forearm 0.146 H, hand 0.108 H of which
-the wrist-to-hand-joint half 0.054 H, half shoulder width 0.1295 H, head 0.130 H plus
-5 cm of neck) at ``MAX_SUBJECT_HEIGHT`` = 2.1 m, plus ``TRACKING_MARGIN`` = 5 cm for the
-stretch of a tracked segment by the per-joint Kinect bias (1.5 cm per axis per joint, 2.4
-sigma of the length change). The static worst case is preferred to radii that follow the
-current segment length: it needs no per-time-step radii in the planner, and it costs at
-most 12 % of radius over the exact chain for the actual length.
+the body fractions of docs/design.md §6 (upper arm 0.186 H, forearm 0.146 H, hand 0.108
+H of which the wrist-to-hand-joint half 0.054 H, half shoulder width 0.1295 H, head
+0.130 H plus 5 cm of neck) at ``MAX_SUBJECT_HEIGHT`` = 2.1 m, plus ``TRACKING_MARGIN`` =
+5 cm for the stretch of a tracked segment by the per-joint Kinect bias (1.5 cm per axis
+per joint, 2.4 sigma of the length change). The static worst case is preferred to radii
+that follow the current segment length: it needs no per-time-step radii in the planner,
+and it costs at most 12 % of radius over the exact chain for the actual length.
 
 A degenerate segment ``(j, j)`` is one sphere of the segment radius at joint j (cover
 count 1 for length 0, ``u = 0``, so the sphere's covariance is joint j's). It lets a

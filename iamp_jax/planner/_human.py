@@ -1,7 +1,7 @@
 """Human body spheres with Gaussian centres from a prediction (paper eqs. 8-9).
 
 A body sphere between joints a and b at interpolation u has centre
-``c = (1 - u) z_a + u z_b``. With independent per-channel Gaussians (DESIGN.md 5.6) its
+``c = (1 - u) z_a + u z_b``. With independent per-channel Gaussians (docs/design.md §5.6) its
 covariance is ``(1 - u)^2 S_a + u^2 S_b``, diagonal; full (3, 3) covariances are accepted
 by every consumer. Predicted frames are resampled linearly to the planner's waypoint times
 (``HumanPrediction.at``); past the horizon the mean holds and the variance grows by the

@@ -143,7 +143,7 @@ def plan(
     x0 = initial_trajectories(prob, config, tuning)[:, 1:-1]  # the interior waypoints
     devices = jax.devices()
     if config.shard_starts and len(devices) > 1 and config.n_starts % len(devices) == 0:
-        # DESIGN.md 5.11: starts are independent, so they shard over devices with no
+        # docs/design.md §5.11: starts are independent, so they shard over devices with no
         # communication until the final choice
         mesh = Mesh(np.array(devices), ("starts",))
         run = jax.shard_map(

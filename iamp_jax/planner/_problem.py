@@ -2,7 +2,7 @@
 
 Everything that changes between control cycles (start, goal, delta, obstacles, cost
 weights, the human prediction, the random key) lives in the ``PlanningProblem`` pytree, so a
-change never recompiles ``plan`` (DESIGN.md 5.10). Shapes (waypoints, starts, iterations,
+change never recompiles ``plan`` (docs/design.md §5.10). Shapes (waypoints, starts, iterations,
 the dynamic window) live in the hashable ``PlannerConfig``.
 """
 
@@ -176,7 +176,7 @@ class PlannerConfig:
     """The cost aims at bound <= (1 - delta) exp(-margin); feasibility needs <= 1 - delta."""
     active_pairs: int = 8
     """Robot-human sphere pairs per waypoint whose exact bound is optimised (the rest are
-    screened by a cheap upper bound, DESIGN.md 5.2 kept rigorous in ``verify``)."""
+    screened by a cheap upper bound, docs/design.md §5.2 kept rigorous in ``verify``)."""
     reselect_every: int = 10
     """Iterations between re-selections of the active pairs."""
     bound_iters: int = 3
@@ -184,7 +184,7 @@ class PlannerConfig:
     verify_iters: int = 8
     """Newton iterations in the feasibility check."""
     risk: str = "body"
-    """What status ok bounds (DESIGN.md 5.7). "body": at every checked time, the union
+    """What status ok bounds (docs/design.md §5.7). "body": at every checked time, the union
     bound over all robot-sphere x human-sphere pairs of P(any pair touches), each action
     hypothesis clipped at its weight, is <= 1 - delta. "pair": the paper's eq. 7, the
     largest single-pair mixture bound is <= 1 - delta (kept to reproduce its tables)."""
@@ -192,7 +192,7 @@ class PlannerConfig:
     """Per-pair bound: "grid", the minimum of eq. 11's volume bound and the anchored grid
     bound (``kernels.sphere_grid_bound``: eigen-aligned columns placed where the ball's
     probability sits, never above the box bound); "min", the minimum of eq. 11 and the
-    eigen-aligned box bound (DESIGN.md 5.13); or "volume" (eq. 11 alone). At the binding
+    eigen-aligned box bound (docs/design.md §5.13); or "volume" (eq. 11 alone). At the binding
     pairs of status-ok plans the box bound is a median 50x the truth, the grid bound 1.9x
     (``grid_cells`` = 8) and 3.5x (4)."""
     grid_cells: int = 8
@@ -201,7 +201,7 @@ class PlannerConfig:
     """The same in the optimised cost (a looser, cheaper bound; feasibility is decided by
     ``verify``'s)."""
     substeps: int = 4
-    """Check points per waypoint interval in ``verify`` (continuous time, DESIGN.md 5.14):
+    """Check points per waypoint interval in ``verify`` (continuous time, docs/design.md §5.14):
     each sub-interval is checked at its midpoint with every sphere grown to cover its
     whole sub-interval. 0 checks the waypoints only (not rigorous between them)."""
     verify_pairs: int = 16
@@ -209,7 +209,7 @@ class PlannerConfig:
     through its rigorous screened value."""
     shard_starts: bool = True
     """With several devices (and n_starts divisible by their number) the starts are
-    sharded over them with ``jax.shard_map`` (DESIGN.md 5.11). On a CPU host, expose the
+    sharded over them with ``jax.shard_map`` (docs/design.md §5.11). On a CPU host, expose the
     cores as devices with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``."""
 
     def __post_init__(self):

@@ -1,4 +1,4 @@
-"""The optimisation of ``plan`` as a program (DESIGN.md 9): Adam over the starts' interior
+"""The optimisation of ``plan`` as a program (docs/design.md §9): Adam over the starts' interior
 waypoints, optionally in the coordinates of the smoothness metric (``covariant``), with
 the active robot-human pairs re-selected every ``reselect_every`` iterations.
 

@@ -1,4 +1,4 @@
-"""The rigorous feasibility check of one trajectory (DESIGN.md 5.7, 5.13, 5.14).
+"""The rigorous feasibility check of one trajectory (docs/design.md §5.7, 5.13, 5.14).
 
 What ``verify`` certifies, and under which model:
 
@@ -40,7 +40,7 @@ What ``verify`` certifies, and under which model:
   Status ok requires the bound <= 1 - delta at every check point of the dynamic window.
 - **Per-pair bound.** ``bound="grid"`` (the default) uses min(eq. 11's volume bound, the
   anchored grid bound with ``config.grid_cells`` columns per lateral axis,
-  ``kernels/_grid.py``); ``"min"`` min(eq. 11, the eigen-aligned box bound) (DESIGN.md
+  ``kernels/_grid.py``); ``"min"`` min(eq. 11, the eigen-aligned box bound) (docs/design.md
   5.13); ``"volume"`` eq. 11 alone. The ``verify_pairs`` pairs that screen highest at a
   check point get the exact bound; every other pair enters through its screened value
   (for ``"grid"``, ``log_box_screen_pairs``, never below the box bound; for ``"min"`` and

@@ -1,4 +1,4 @@
-"""Calibration of the predicted mixture: highest-density-region coverage (DESIGN.md 5.15).
+"""Calibration of the predicted mixture: highest-density-region coverage (docs/design.md §5.15).
 
 Per joint and lead time the prediction is the 3-D Gaussian mixture of eq. 4,
 ``p(x) = sum_a w_a N(x; mu_a, diag(v_a))`` (independent channels, eqs. 8-9). Its q

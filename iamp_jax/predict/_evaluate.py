@@ -50,7 +50,7 @@ def evaluate(
     state (at most ``baseline_windows`` of them, uniformly). Windows that lie entirely
     inside a tracking dropout are skipped (the predictor refuses them).
 
-    Calibration (DESIGN.md 5.15): for every window, joint and lead time, the true
+    Calibration (docs/design.md §5.15): for every window, joint and lead time, the true
     future position is scored against the predicted eq. 4 mixture of that joint (3-D,
     the per-action diagonal Gaussians weighted by p(c | F, p)). It lies in the mixture's
     q highest-density region iff its HDR level ``u`` (``_calibration.hdr_level``, Monte

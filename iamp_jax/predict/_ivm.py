@@ -1,4 +1,4 @@
-"""Import vector machine (Zhu & Hastie 2005), paper eq. 3; DESIGN.md 5.3-5.4.
+"""Import vector machine (Zhu & Hastie 2005), paper eq. 3; docs/design.md §5.3-5.4.
 
 Kernel logistic regression on a greedily grown import set S. With class 0 as reference
 (``f_0 = 0``; otherwise the model is not identifiable):

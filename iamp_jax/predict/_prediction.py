@@ -2,7 +2,7 @@
 
 Per action hypothesis, independent Gaussians per joint and axis (eqs. 8-9) at the predicted
 frames, plus the sensing and growth models that extend them to the current pose and past
-the horizon (DESIGN.md 5.15). The ``_predictor`` module docstring derives the variance.
+the horizon (docs/design.md §5.15). The ``_predictor`` module docstring derives the variance.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Training (``fit``) collects windows ``(F_prev, p, c, xi_next)`` from a MotionDatabase,
 featurised from each window alone (``human.window_features``, the same function the
-online path calls; DESIGN.md 5.16). It then trains:
+online path calls; docs/design.md §5.16). It then trains:
 - the physical prior, constant velocity damped per lead time (``damped_velocity``): the
   gains and the number of velocity frames are fitted by least squares on all training
   windows;
@@ -37,7 +37,7 @@ Fallbacks (reported in ``HumanPrediction.source``):
 Untracked frames in the window are filled by interpolation (``human.fill_invalid``); a
 window with no tracked frame at all raises ValueError.
 
-Predictive variance (DESIGN.md 5.15): ``HumanPrediction.var`` is the variance of where
+Predictive variance (docs/design.md §5.15): ``HumanPrediction.var`` is the variance of where
 the joint will be (the noise-free truth), per channel, not the posterior of the mean:
 
     var_k = s_k (latent_k + noise + D(age)) + sensing                    (frame k < n_f)
@@ -50,9 +50,9 @@ the joint will be (the noise-free truth), per channel, not the posterior of the 
   truth, since the prediction is a displacement from it. Estimated at ``fit`` from the
   training truth: the spread of ``observed - truth`` about each subject's mean per joint
   and axis (jitter, depth noise, inferred joints), plus the per-subject bias variance
-  pooled over subjects, joints and axes (``_sensing_var``). Without truth, from DESIGN.md
-  6: ``sensing_bias^2 + jitter^2`` (1.5 cm bias, 5 mm jitter on the body, 11 mm on the
-  hands);
+  pooled over subjects, joints and axes (``_sensing_var``). Without truth, from
+  docs/design.md §6: ``sensing_bias^2 + jitter^2`` (1.5 cm bias, 5 mm jitter on the body,
+  11 mm on the hands);
 - ``D(age)``: the growth model below at the age of the anchor pose (the last tracked
   frame; after a dropout it is up to n_p - 1 frames old), ``HumanPrediction.anchor_age``;
 - ``s_k``: per-lead-time scale factors (>= 1) of the motion part, fitted on held-out
@@ -152,7 +152,7 @@ class PredictorConfig:
     catchall_factor: float = 4.0
     """Catch-all variance: this times the pooled mean-square displacement per channel."""
     sensing_bias: float = 0.015
-    """Per-axis sensing bias sigma, m (DESIGN.md 6), used when the data has no truth."""
+    """Per-axis sensing bias sigma, m (docs/design.md §6), used when the data has no truth."""
     sensing_jitter: tuple[float, float] = (0.005, 0.011)
     """Per-axis jitter sigma on body and hand joints, m, used when the data has no truth."""
 

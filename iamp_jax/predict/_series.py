@@ -1,6 +1,6 @@
 """Ragged series and input scaling, shared by the IVM and the SPGP.
 
-Ragged input (DESIGN.md 5.16): a list of series of different lengths, or a padded array
+Ragged input (docs/design.md §5.16): a list of series of different lengths, or a padded array
 with per-series ``lengths``, is padded to a length bucket (a multiple of
 ``LENGTH_BUCKET`` frames) by repeating each series' last frame, so that one compiled
 program serves every length in a bucket. The alignment kernels (GAK, DTW) ignore the

@@ -1,4 +1,4 @@
-"""Fitting the predictive-variance model on training data (DESIGN.md 5.15).
+"""Fitting the predictive-variance model on training data (docs/design.md §5.15).
 
 The ``_predictor`` module docstring states the model; this module estimates its parts from
 training demonstrations with truth: the sensing variance of a tracked pose, the growth

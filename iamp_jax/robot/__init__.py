@@ -1,4 +1,4 @@
-"""Robot models: kinematics compiled from MJCF or URDF into unrolled JAX (DESIGN.md 5.8).
+"""Robot models: kinematics compiled from MJCF or URDF into unrolled JAX (docs/design.md §5.8).
 
 Bundled models: ``iiwa14()`` (KUKA LBR iiwa 14 R820) and ``fetch_arm()`` (Fetch 7-DOF arm).
 Collision spheres come from the model's geometry (``_spheres``: exact chains for capsules

@@ -1,4 +1,4 @@
-"""Robot kinematics compiled from a model file into an unrolled JAX function (DESIGN.md 5.8).
+"""Robot kinematics compiled from a model file into an unrolled JAX function (docs/design.md §5.8).
 
 Models are parsed with MuJoCo (MJCF) or from URDF (``_urdf``); the kinematic tree becomes a
 ``Robot`` pytree:
@@ -643,12 +643,12 @@ def _bundled(name: str) -> Path:
 
 
 def iiwa14(base=None) -> Robot:
-    """The bundled KUKA LBR iiwa 14 R820 (our MJCF, DESIGN.md 6)."""
+    """The bundled KUKA LBR iiwa 14 R820 (our MJCF, docs/design.md §6)."""
     return Robot.from_mjcf(_bundled("iiwa14.xml"), base)
 
 
 def fetch_arm(base=None) -> Robot:
-    """The bundled Fetch 7-DOF arm with the torso lift held at 0 (our MJCF, DESIGN.md 6).
+    """The bundled Fetch 7-DOF arm with the torso lift held at 0 (our MJCF, docs/design.md §6).
 
     Velocity and acceleration limits are MoveIt's planning limits
     (``fetch_moveit_config/config/joint_limits.yaml``): velocity 1.256, 1.0, 1.57, 1.5,

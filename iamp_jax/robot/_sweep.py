@@ -1,7 +1,7 @@
 """Rigorous bounds on how far collision spheres move along a joint-space segment.
 
 The planner executes waypoints by linear interpolation in joint space, and checks the
-motion at a finite set of points (DESIGN.md 5.14). Between two check points every sphere
+motion at a finite set of points (docs/design.md §5.14). Between two check points every sphere
 centre must be covered, so each sphere's radius is grown by a bound on how far its centre
 can travel from the check point. This module derives and computes that bound.
 

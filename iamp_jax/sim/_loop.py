@@ -1,6 +1,6 @@
 """The closed loop: sense -> predict -> plan -> execute, with the task planner on top.
 
-One episode (paper V, VII; DESIGN.md 5.12) runs in steps of ``step_s`` (0.5 s). At the
+One episode (paper V, VII; docs/design.md §5.12) runs in steps of ``step_s`` (0.5 s). At the
 start of step k (time t):
 
 1. **Sense.** The Kinect frames up to t (15 Hz, noise and dropouts) are in the buffer.
@@ -159,7 +159,7 @@ class LoopConfig:
     cm above the table at picks and places, and the check between waypoints is stricter
     than the cost at them); every step runs all 40 iterations (no early stopping: the Table I/II
     figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
-    (DESIGN.md 5.7); pass ``risk="body"`` for the whole-body union bound. ``bound="min"``
+    (docs/design.md §5.7); pass ``risk="body"`` for the whole-body union bound. ``bound="min"``
     (eq. 11 and the box bound) is the bound the Tables I/II figures were measured with; the
     tighter default grid bound makes a plan about 3x slower (issue 9/12) and is not yet
     measured in the loop. With the

@@ -1,4 +1,4 @@
-"""Offscreen frames of a ``Scene`` and GIF writing (DESIGN.md 8, offscreen rendering).
+"""Offscreen frames of a ``Scene`` and GIF writing (docs/design.md §8, offscreen rendering).
 
 MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when ``mujoco`` is imported, and
 PyOpenGL its platform from ``PYOPENGL_PLATFORM`` when it is first imported. Here the

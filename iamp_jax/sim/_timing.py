@@ -47,7 +47,7 @@ def retimed(times, q, k):
 def waypoint_grid(duration: float, pcfg, horizon: float) -> np.ndarray:
     """(T,) waypoint times from 0 to ``duration``: the dynamic window's W waypoints spread
     evenly over the first ``horizon`` seconds (where the prediction is fresh and the next
-    step executes, DESIGN.md 5.12), the rest evenly over the remainder. A move too short
+    step executes, docs/design.md §5.12), the rest evenly over the remainder. A move too short
     for a tail at least as sparse as the head gets an even grid."""
     T = pcfg.n_waypoints
     a, W = pcfg.window or (0, T)

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
-<!-- The bundled iiwa14 kinematics (DESIGN.md 6) as a URDF, for the from_urdf vs from_mjcf
-     agreement test: J2 at z 0.36, J4 +0.42, J6 +0.40, flange +0.126; axes z y z -y z y z.
+<!-- The bundled iiwa14 kinematics (docs/design.md section 6) as a URDF, for the from_urdf
+     vs from_mjcf agreement test: J2 at z 0.36, J4 +0.42, J6 +0.40, flange +0.126; axes z y z -y z y z.
      Collision geometry as cylinders and spheres. -->
 <robot name="iiwa14_urdf">
   <link name="base"><collision><origin xyz="0 0 0.05"/><geometry><cylinder radius="0.1" length="0.1"/></geometry></collision></link>

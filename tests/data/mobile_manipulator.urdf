@@ -2,7 +2,8 @@
 <!-- A Fetch-like mobile manipulator for the from_urdf chain tests (tests/test_urdf_chain.py),
      written for iamp-jax: a base with two continuous wheels, a prismatic torso lift, a head
      with pan / tilt on the torso, a 7-joint arm (three continuous rolls) and a two-finger
-     gripper whose right finger mimics the left. Dimensions follow DESIGN.md 6 (Fetch arm).
+     gripper whose right finger mimics the left. Dimensions follow
+     docs/design.md section 6 (Fetch arm).
      The meshes it names do not exist: the loader must fall back to primitives. -->
 <robot name="mobile_manipulator">
   <link name="base_link">

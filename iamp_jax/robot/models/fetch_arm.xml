@@ -1,12 +1,13 @@
 <!-- Fetch 7-DOF arm on its torso lift (held fixed at lift 0), authored for iamp-jax from
-     the published kinematics (DESIGN.md 6): torso at (-0.086875, 0, 0.37743) from
+     the published kinematics (docs/design.md section 6): torso at (-0.086875, 0, 0.37743) from
      base_link; shoulder_pan at (0.119525, 0, 0.34858) on the torso; the next joints along
      x by 0.117 (z +0.06), 0.219, 0.133, 0.197, 0.1245, 0.1385; gripper at 0.16645.
      Axes z, y, x, y, x, y, x. Capsule collision geometry; the gripper frame carries a
      tool capsule (fingers and a carried object: 7 cm along x, radius 4.5 cm).
      Velocity and acceleration limits, in joint order shoulder_pan, shoulder_lift,
      upperarm_roll, elbow_flex, forearm_roll, wrist_flex, wrist_roll, are the MoveIt planning
-     limits of fetch_moveit_config/config/joint_limits.yaml (ZebraDevs/fetch_ros; DESIGN.md 6):
+     limits of fetch_moveit_config/config/joint_limits.yaml (ZebraDevs/fetch_ros;
+     docs/design.md section 6):
      velocity 1.256 1.0 1.57 1.5 1.57 2.26 2.26 rad/s, acceleration 1.5 1.0 1.5 1.5 1.5 2.5
      2.5 rad/s^2. The URDF's hard velocity limits (1.256 1.454 1.571 1.521 1.571 2.268 2.268)
      are at or above them. -->

@@ -1,5 +1,5 @@
 <!-- KUKA LBR iiwa 14 R820, authored for iamp-jax from the published kinematics
-     (DESIGN.md 6): joint frames on the axes, J2 at z 0.36, J4 +0.42, J6 +0.40, flange
+     (docs/design.md section 6): joint frames on the axes, J2 at z 0.36, J4 +0.42, J6 +0.40, flange
      +0.126 past J7; axes z, y, z, -y, z, y, z. Capsule collision geometry; the flange
      carries a tool capsule (a gripper and the object it holds: 7 cm along the tool axis,
      radius 4.5 cm, so its tip is 11.5 cm past the flange). -->
