@@ -3,10 +3,10 @@
 The closed loop compiles its planner, braking and check programs once per obstacle shape
 and the predictor compiles its fit and online paths: in ``iamp demo --quick`` about half
 the wall time. With a cache folder, a second run of the same job on the same machine
-loads those programs instead (``iamp demo --quick``: 64 against 130 s, and 48 against
-80 s on a faster hour; 2-core CPU, 2026-12-21, one pair each). The cache key holds the
-program, the jax and jaxlib versions, the backend and the ``XLA_FLAGS``, so a change of
-any of them compiles afresh.
+loads those programs instead (about half the time of the first run: docs/benchmarks.md,
+"XLA settings and the compilation cache"). The cache key holds the program, the jax and
+jaxlib versions, the backend and the ``XLA_FLAGS``, so a change of any of them compiles
+afresh.
 
 It is opt-in (``iamp demo --cache DIR``, ``iamp reproduce --cache DIR``, or
 ``IAMP_CACHE_DIR``), not a default: with jax 0.10.2 on XLA:CPU, writing an entry

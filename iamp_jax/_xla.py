@@ -1,23 +1,16 @@
 """XLA:CPU settings for planning-heavy processes (``iamp demo``, ``iamp reproduce``, the
 planner benchmarks' subprocess rows).
 
-Two settings of XLA:CPU's backend, both measured on the planner's programs (2-core CPU):
+Two settings of XLA:CPU's backend, which make the planner's programs compile and run
+faster (the figures: docs/benchmarks.md, "XLA settings and the compilation cache"):
 
-- **multi-output fusion off.** It merges sibling fusions into one kernel. On the
-  planner's program it costs more than it saves: with it off, one default replanning
-  step compiled in 22 s instead of 31 s and ran in 62 ms instead of 85 ms (the crossing
-  problem, 2 runs each; ``bench/bench_plan.py`` measures it beside the default). The
-  global alignment kernel's row engine needs it: ``gak_matrix`` of 200 series ran 4x
-  slower without it (350 against 87 ms), while ``dtw_matrix``, FK and prediction were
-  unchanged or faster.
-- **LLVM loop unrolling off** (``xla_cpu_disable_loop_unrolling``). LLVM's code
-  generation is most of a planner compile (about 13 of 20 s for the default step, some
-  730 kernels), and unrolling multiplies the code it generates. With it off as well, the
-  21-problem suite's three programs compiled in 70.6 / 60.8 s against 77.2 / 75.7 s and
-  planned at the same speed (p50 45.3 / 45.7 against 45.6 / 41.0 ms) with the same
-  plans; ``iamp demo --quick`` took 118 / 113 s against 130 / 125 s (the predictor's fit
-  16 against 21 s; predict and plan latencies the same). Results differ in the last
-  float bits (the order of vectorised sums), not in any decision.
+- **multi-output fusion off.** It merges sibling fusions into one kernel; on the
+  planner's program it costs more than it saves. The global alignment kernel's row
+  engine needs it: ``gak_matrix`` runs about 4x slower without it.
+- **LLVM loop unrolling off** (``xla_cpu_disable_loop_unrolling``): LLVM's code
+  generation is most of a planner compile, and unrolling multiplies the code it
+  generates. Results differ in the last float bits (the order of vectorised sums), not
+  in any decision.
 
 XLA reads them once per process, when its CPU backend starts, and only from the
 ``XLA_FLAGS`` environment variable (a per-program ``compiler_options`` cannot set them),

@@ -82,7 +82,7 @@ def brake(problem: PlanningProblem, config: PlannerConfig) -> Fallback:
     Called eagerly it runs two programs: the braking trajectory, and ``verify`` as
     ``jax.jit(verify)`` compiles it, so a caller that also verifies plans (the closed
     loop) compiles the check once per problem shape instead of once more inside a
-    braking program (4.5-5 s per shape on the 2-core CPU). Under ``jit`` it traces inline.
+    braking program. Under ``jit`` it traces inline.
 
     Returns:
       ``Fallback`` with ``braking`` True and ``delay`` 0 (the caller adds its step).

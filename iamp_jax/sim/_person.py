@@ -52,27 +52,20 @@ class SimulatedPerson:
       subject: a subject from ``synthetic.draw_subject`` (held out from training).
       order: the partial-order task (object ids of ``task.ids``).
       behaviour: "normal", "blocking" or "waving" (module docstring).
-      wait_s: re-check period while waiting for a delivery, s.
-      seed: random seed of the motion draws.
+      wait_s: re-check period while waiting for a delivery, s (default 0.2).
+      seed: random seed of the motion draws (default 0).
       block_height: height of the blocking reach's mid-course point above the robot's
-        destination, m.
+        destination, m (default 0.2).
       block_within: the blocking person reaches once the robot's flange is this close
-        to its destination (horizontally), m. Reaching as the robot set off, with the
-        demonstrations' 4-8 cm lift, the reach was over before the robot came near: a
-        robot that ignored the person came no closer than 6-14 cm to them ("moving
-        cans", seeds 0 and 1); reaching from 30 cm out with a 25 cm lift, 2.9-4.9 cm.
+        to its destination (horizontally), m (default 0.30; > 0).
       room_within: the waving person rests their hands while the robot's flange is this
-        close to a delivery target (horizontally), m. Waving through the drop spot without
-        a pause, 8 cm above the table under a gripper that places from 30 cm, left no
-        safe delivery: the robot with prediction stalled 20-37 cm from its destination
-        for the rest of the episode (120 s), and the one that ignored the person touched
-        them 3 times per episode.
+        close to a delivery target (horizontally), m (default 0.35; > 0).
       room_back: while the flange is within ``room_within`` of a delivery target, an idle
         person's hands also settle this far back from their rest positions (towards
-        them), m: people give a robot that comes to deliver a little room. With the
-        delivery at the table, the resting hands of some subjects (a tall person, rest
-        postures 5 cm forward) lay 13 cm from the tool over the near row, and the robot
-        that had delivered there could not leave within the bound.
+        them), m (default 0.08): people give a robot that comes to deliver a little room.
+
+    Why these defaults, as measured: docs/closed-loop.md, "The simulated person's
+    defaults".
     """
 
     def __init__(
