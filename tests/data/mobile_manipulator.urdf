@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- A Fetch-like mobile manipulator for the from_urdf chain tests (tests/test_urdf_chain.py),
+<!-- A Fetch-like mobile manipulator for the from_urdf chain tests (tests/robot/test_urdf_chain.py),
      written for iamp-jax: a base with two continuous wheels, a prismatic torso lift, a head
      with pan / tilt on the torso, a 7-joint arm (three continuous rolls) and a two-finger
      gripper whose right finger mimics the left. Dimensions follow

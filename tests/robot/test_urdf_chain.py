@@ -14,13 +14,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from helpers import DATA
 from iamp_jax import robot
 from iamp_jax.robot._urdf import CONTINUOUS_LIMIT, FALLBACK_RADIUS, _urdf_collisions
 
 pk = pytest.importorskip("pytorch_kinematics", reason="needs the [urdf] extra")
 torch = pytest.importorskip("torch")
 
-DATA = Path(__file__).parent / "data"
 MM = DATA / "mobile_manipulator.urdf"
 ARM = [
     "shoulder_pan_joint",

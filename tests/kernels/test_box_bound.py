@@ -481,7 +481,7 @@ def test_matrix_and_max_method(rng):
     # by op)
     matrix = jax.jit(kernels.collision_bound_matrix, static_argnames=("method", "iters"))
     worst = jax.jit(kernels.max_collision_bound, static_argnames=("method", "iters"))
-    for method in ("box", "min"):  # "volume": tests/test_collision.py
+    for method in ("box", "min"):  # "volume": tests/kernels/test_collision.py
         loop = np.zeros((T, R, H))
         for t in range(T):
             for j in range(R):

@@ -10,9 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from helpers import DATA
 from iamp_jax import robot
 
-DATA = Path(__file__).parent / "data"
 needs_pk = pytest.mark.skipif(
     importlib.util.find_spec("pytorch_kinematics") is None, reason="needs the [urdf] extra"
 )
