@@ -1,7 +1,5 @@
 site_name: iamp-jax
 site_description: Intention-aware motion planning in JAX
-repo_url: https://github.com/iamp-jax/iamp-jax
-edit_uri: ""
 docs_dir: docs
 strict: true
 exclude_docs: |

@@ -123,16 +123,13 @@ class PlannerConfig:
     n_waypoints: int = 24
     """Trajectory points including start and goal."""
     n_starts: int = 6
-    """Initial trajectories (Theorem 2): the straight line plus random milestones. With
-    early stopping every 5 iterations, 6 starts solved all 21 problems of
-    ``bench/bench_plan_suite.py`` as 8 did, in half the time; Theorem 2's per-start
-    success of 0.55 on the crossing problem puts the chance that all 6 fail at 0.8 %."""
+    """Initial trajectories (Theorem 2): the straight line plus random milestones
+    (default 6; docs/benchmarks.md, "Why the planner's defaults")."""
     n_iters: int = 40
     """The most iterations (early stopping, ``stop_every``, usually ends sooner)."""
     learning_rate: float = 0.05
-    """Adam's step: in the smoothness coordinates with ``covariant`` (the default), on
-    joint angles (rad) without. On the 21 problems of ``bench/bench_plan_suite.py`` the
-    covariant update at 0.05 was both the fastest and the smoothest of 0.05 / 0.1 / 0.2."""
+    """Adam's step (default 0.05): in the smoothness coordinates with ``covariant`` (the
+    default), on joint angles (rad) without."""
     lr_decay: float = 0.05
     """Final learning rate as a fraction of ``learning_rate`` (cosine decay over the
     iterations; 1: constant). Adam's steps stay near the learning rate to the end, so at
@@ -155,11 +152,9 @@ class PlannerConfig:
     in ``PlannerTuning``: a new value does not recompile."""
     check_first_block: bool = True
     """With ``stop_every``, also verify the starts after the first block, whose cost has
-    no earlier value to settle against, and stop there if one is feasible. On the 21
-    problems of ``bench/bench_plan_suite.py`` 20 stopped after 5 iterations instead of
-    10, just as successful and smoother (eq. 12: 0.17 against 0.20). False: the first
-    check waits for the cost to settle. Traced in ``PlannerTuning``, as ``stop_every``
-    is."""
+    no earlier value to settle against, and stop there if one is feasible (default
+    True). False: the first check waits for the cost to settle. Traced in
+    ``PlannerTuning``, as ``stop_every`` is."""
     stop_tol: float = 0.02
     """Relative decrease of the cheapest start's cost over a block that counts as
     converged (``stop_every``; traced in ``PlannerTuning``)."""
@@ -192,9 +187,8 @@ class PlannerConfig:
     """Per-pair bound: "grid", the minimum of eq. 11's volume bound and the anchored grid
     bound (``kernels.sphere_grid_bound``: eigen-aligned columns placed where the ball's
     probability sits, never above the box bound); "min", the minimum of eq. 11 and the
-    eigen-aligned box bound (docs/design.md §5.13); or "volume" (eq. 11 alone). At the binding
-    pairs of status-ok plans the box bound is a median 50x the truth, the grid bound 1.9x
-    (``grid_cells`` = 8) and 3.5x (4)."""
+    eigen-aligned box bound (docs/design.md §5.13); or "volume" (eq. 11 alone). Default
+    "grid"; how tight each is: docs/grid-bound.md."""
     grid_cells: int = 8
     """Columns per lateral axis of the grid bound in ``verify`` (k^2 per pair)."""
     cost_grid_cells: int = 4
