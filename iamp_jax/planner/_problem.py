@@ -124,7 +124,7 @@ class PlannerConfig:
     """Trajectory points including start and goal."""
     n_starts: int = 6
     """Initial trajectories (Theorem 2): the straight line plus random milestones
-    (default 6; docs/benchmarks.md, "Why the planner's defaults")."""
+    (default 6; docs/benchmarks.md, "Why the defaults")."""
     n_iters: int = 40
     """The most iterations (early stopping, ``stop_every``, usually ends sooner)."""
     learning_rate: float = 0.05

@@ -138,9 +138,8 @@ class PredictorConfig:
     calibrate: bool = False
     """Fit the per-lead-time variance scales on held-out training subjects (about 2x the
     training time). Off by default: with few training subjects the sub-model fitted
-    without the held-out ones is weaker than the final model, and the scales it gives
-    over-widen the prediction (measured: scales 5-6 and 99.6 % coverage at 90 % with
-    three training subjects); the uncalibrated variance already met the target."""
+    without the held-out ones is weaker than the final model, and its scales over-widen
+    the prediction (docs/benchmarks.md, "Why the defaults")."""
     calibration_holdout: float = 0.25
     """Fraction of the training subjects held out for the scale fit (at least one)."""
     calibration_levels: tuple[float, ...] = (0.9, 0.95, 0.99)

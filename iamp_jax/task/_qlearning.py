@@ -41,10 +41,8 @@ class QLearningConfig:
     ``alpha_schedule="visits"`` (default) uses ``alpha_t = max(alpha, 1 / n)`` at the n-th
     update of (p, a_r) (``QTable.visits``): the first update sets Q to its target, later
     ones average, and the rate settles at the paper's constant alpha, so the table keeps
-    tracking delays that change. Rarely visited states (unusual timings) then learn from
-    few episodes: on the 1x4 task "0->1->2->3", 500 episodes gave the right delivery order
-    in 800 of 800 rollouts (4 seeds) against 778 of 800 after 1000 episodes with the
-    paper's ``"constant"`` alpha.
+    tracking delays that change, and rarely visited states (unusual timings) learn from
+    few episodes (measured: docs/benchmarks.md, "Why the defaults").
     """
 
     alpha: float = 0.1
