@@ -201,6 +201,13 @@ class PlannerConfig:
     verify_pairs: int = 16
     """Pairs per check point whose exact bound ``verify`` computes; every other pair enters
     through its rigorous screened value."""
+    refine_starts: int = 2
+    """With ``bound="grid"``: how many starts the plan's final check gives the full grid
+    bound (``grid_cells``). Every start is first checked with one column per pair (the box
+    bound, a rigorous upper bound on the grid bound), then the ``refine_starts`` cheapest
+    starts that meet every other check (limits, clearances) are checked with the full grid
+    bound, which replaces their first check (``verify_starts``). 0: every start gets the
+    full bound. Under ``shard_starts`` the count is per device."""
     shard_starts: bool = True
     """With several devices (and n_starts divisible by their number) the starts are
     sharded over them with ``jax.shard_map`` (docs/design.md §5.11). On a CPU host, expose the
@@ -233,6 +240,15 @@ class PlannerConfig:
             k = getattr(self, name)
             if isinstance(k, bool) or not isinstance(k, int) or k < 1:
                 raise ValueError(f"{name} must be a positive int, got {k!r}.")
+        if (
+            isinstance(self.refine_starts, bool)
+            or not isinstance(self.refine_starts, int)
+            or self.refine_starts < 0
+        ):
+            raise ValueError(
+                f"refine_starts must be an int >= 0 (0: the full bound for every start), got "
+                f"{self.refine_starts!r}."
+            )
         if self.substeps < 0 or self.verify_pairs < 1 or self.active_pairs < 1:
             raise ValueError("substeps must be >= 0 and verify_pairs, active_pairs >= 1.")
         if self.window is not None:

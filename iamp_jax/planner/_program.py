@@ -17,7 +17,7 @@ import optax
 
 from ._costs import PairData, screen_merged, select_pairs, trajectory_cost
 from ._problem import PlannerConfig, PlanningProblem
-from ._verify import Verification, derivatives, moving_index, verify
+from ._verify import Verification, derivatives, moving_index, verify_starts
 
 __all__ = ["PlannerState", "smoothing_basis"]
 
@@ -159,11 +159,11 @@ class _Program:
 
     def finish(self, state: PlannerState, costs=None):
         """Trajectories (K, T, dof), final costs (K,) (``costs``, computed when not given)
-        and the ``verify`` checks of each."""
+        and the checks of each (``verify_starts``)."""
         x = self.xs(state.z, state.anchor)
         trajs = jax.vmap(self.full)(x)
         costs = self.costs(state) if costs is None else costs
-        checks = jax.vmap(lambda q: verify(q, self.prob, self.config))(trajs)
+        checks = verify_starts(trajs, costs, self.prob, self.config)
         return trajs, costs, checks
 
 

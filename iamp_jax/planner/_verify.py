@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import jax
 import jax.numpy as jnp
@@ -79,6 +79,7 @@ __all__ = [
     "CheckPoints",
     "check_points",
     "verify",
+    "verify_starts",
     "static_distances",
     "box_sdf",
     "derivatives",
@@ -521,6 +522,38 @@ def verify(
         violation=violation,
         feasible=feasible,
     )
+
+
+def verify_starts(trajs, costs, problem: PlanningProblem, config: PlannerConfig) -> Verification:
+    """``verify`` of K trajectories (K, T, dof) with costs (K,): the plan's final check.
+
+    With ``bound="grid"``, ``grid_cells > 1`` and ``0 < refine_starts < K``, in two passes:
+    every start is verified with one column per pair (``grid_cells=1``: the box bound,
+    with the same screen and the same exact pairs), then the ``refine_starts`` cheapest
+    starts (by cost) that pass the limits and clearances are verified with the full grid
+    bound, whose checks replace their first ones. Both passes are rigorous upper bounds
+    (the grid bound is never above the box bound), so a start's feasibility is decided by
+    a valid bound either way; only the cheapest starts get the tight one, which is what
+    ``plan`` returns when one of them is feasible. Otherwise, every start gets ``config``'s
+    bound. Returns the K checks (``Verification`` with a leading axis K)."""
+    K = trajs.shape[0]
+    m = config.refine_starts
+    full = lambda q, c: verify(q, problem, c)  # noqa: E731
+    if config.bound != "grid" or config.grid_cells == 1 or m == 0 or m >= K:
+        return jax.vmap(lambda q: full(q, config))(trajs)
+    cheap = jax.vmap(lambda q: full(q, replace(config, grid_cells=1)))(trajs)
+    others_ok = cheap.limits_ok & (cheap.clearance >= 0) & (cheap.self_clearance >= 0)
+    score = jnp.where(others_ok & jnp.isfinite(costs), costs, jnp.inf)
+    idx = jax.lax.top_k(-score, m)[1]  # (m,) the cheapest starts that can be feasible
+    tight = jax.vmap(lambda q: full(q, config))(trajs[idx])
+    hit = jnp.arange(K)[:, None] == idx[None, :]  # (K, m)
+    src, refined = jnp.argmax(hit, axis=1), jnp.any(hit, axis=1)  # a gather, not a scatter
+
+    def merge(c, t):
+        r = refined.reshape((K,) + (1,) * (c.ndim - 1))
+        return jnp.where(r, t[src], c)
+
+    return jax.tree_util.tree_map(merge, cheap, tight)
 
 
 def _window(cp: CheckPoints, win) -> CheckPoints:

@@ -161,9 +161,11 @@ def test_no_recompile_across_data(problem):
 
 
 def test_a_plan_traces_the_check_once(problem, monkeypatch):
-    """``plan`` traces ``verify`` once (inside the loop's check branch): the loop's
-    placeholder outputs come from the shapes, not from a second trace of the check."""
-    from iamp_jax.planner import _program
+    """``plan`` traces ``verify`` once per pass of its final check (inside the loop's check
+    branch): the loop's placeholder outputs come from the shapes, not from another trace
+    of the check. Two passes with ``refine_starts`` (the one-column and the full bound),
+    one without."""
+    from iamp_jax.planner import _verify as verify_module
 
     calls = []
 
@@ -171,10 +173,12 @@ def test_a_plan_traces_the_check_once(problem, monkeypatch):
         calls.append(1)
         return _verify(*a, **k)
 
-    monkeypatch.setattr(_program, "verify", counted)
-    cfg = dataclasses.replace(CFG, n_iters=5)
-    jax.jit(iamp.planner.plan, static_argnames="config").trace(problem, config=cfg)
-    assert len(calls) == 1
+    monkeypatch.setattr(verify_module, "verify", counted)
+    for refine, passes in ((0, 1), (2, 2)):
+        calls.clear()
+        cfg = dataclasses.replace(CFG, n_iters=5, refine_starts=refine)
+        jax.jit(iamp.planner.plan, static_argnames="config").trace(problem, config=cfg)
+        assert len(calls) == passes
 
 
 def test_bad_input_errors(problem):

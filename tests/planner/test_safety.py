@@ -96,6 +96,33 @@ def test_grid_bound_certifies_a_body_the_box_bound_cannot():
     assert bool(new.feasible) and not bool(old.feasible)
 
 
+def test_plan_check_refines_the_cheapest_starts_and_bounds_the_rest():
+    """``verify_starts``: the two cheapest starts get the full grid bound, the others the
+    one-column (box) bound; every start's bound stays at or above the full one, so the
+    same trajectory is certified where refined and not where not."""
+    from iamp_jax.planner._verify import verify_starts
+
+    p, traj = _six_beside_the_arm(0.09)
+    trajs = jnp.stack([traj, traj + 1e-3, traj - 1e-3, traj])
+    costs = jnp.array([3.0, 1.0, jnp.nan, 0.5])  # NaN: never refined
+    cfg = PlannerConfig(n_waypoints=3, refine_starts=2)
+    got = jax.jit(verify_starts, static_argnames="config")(trajs, costs, p, cfg)
+    full = [verify(q, p, cfg) for q in trajs]
+    cheap = [verify(q, p, dataclasses.replace(cfg, grid_cells=1)) for q in trajs]
+    for i in range(4):
+        want = full[i] if i in (1, 3) else cheap[i]
+        np.testing.assert_allclose(got.bound_checks[i], want.bound_checks, rtol=1e-5, atol=1e-9)
+        assert bool(got.feasible[i]) == bool(want.feasible)
+        assert np.all(np.asarray(got.bound_checks[i]) >= np.asarray(full[i].bound_checks) - 1e-7)
+    assert bool(got.feasible[3]) and not bool(got.feasible[0])  # the same trajectory
+    every = dataclasses.replace(cfg, refine_starts=0)
+    allfull = verify_starts(trajs, costs, p, every)
+    np.testing.assert_allclose(allfull.bound_checks[0], full[0].bound_checks, rtol=1e-5)
+    for bad in (-1, True, 1.5):
+        with pytest.raises(ValueError, match="refine_starts must be an int >= 0"):
+            PlannerConfig(refine_starts=bad)
+
+
 def test_fast_motion_caught_only_in_continuous_time():
     """Joint 1 swings 1.2 rad per waypoint interval; an obstacle sits where the arm passes
     half-way between two waypoints."""
