@@ -22,7 +22,10 @@ for arm in ("pred", "nopred", "blind"):
 assert math.isfinite(row["pred"]["plan_ms_p50"]["mean"]), "the prediction arm never planned"
 paired = row["paired"]["smoothness"]["nopred/pred"]
 assert paired["ci95"][0] <= paired["median"] <= paired["ci95"][1], paired
-for name in ("results.json", "prediction.png", "bound.png", "accelerations.png"):
+for arm, ev in res["events"].items():  # the clearance plot's events agree with the metrics
+    first = EpisodeMetrics.from_json(res["episodes"][arm][0])
+    assert ev["contacts"] == first.contacts == len(ev["contact_s"]), (arm, ev, first.contacts)
+for name in ("results.json", "prediction.png", "bound.png", "accelerations.png", "clearance.png"):
     assert (folder / name).stat().st_size > 0, name
 assert res["video"] == "episode.gif" or res["video"].startswith("skipped: "), res["video"]
 print(f"demo check ok: video {res['video']}")

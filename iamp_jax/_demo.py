@@ -56,12 +56,60 @@ def _jsonable(x):
     return x
 
 
-def _plots(out: Path, ep_pred, ep_nopred, delta: float, fps: float) -> list[str]:
+NEAR_MISS_M = 0.03
+"""Robot-human distance under which the demo's clearance plot marks a near miss, m."""
+_ARM_NAMES = dict(pred="with prediction", nopred="current pose only", blind="ignoring the person")
+
+
+def _events(mask, times, gap: float):
+    """Start times of the runs of True in mask (times (M,), runs split by gaps > gap)."""
+    t = np.asarray(times)[np.asarray(mask, bool)]
+    return t[np.concatenate([[True], np.diff(t) > gap])] if t.size else t
+
+
+def near_misses(ep, physics_dt: float) -> dict:
+    """Contact and near-miss events of an episode: their start times (s) and counts. A
+    near miss is a run of physics steps with the robot-human distance in (0, NEAR_MISS_M)."""
+    d = np.asarray(ep.min_distance)
+    times = physics_dt * (1 + np.arange(d.size))
+    contact = _events(np.ones(len(ep.contact_times), bool), ep.contact_times, 1.5 * physics_dt)
+    near = _events((d > 0) & (d < NEAR_MISS_M), times, 1.5 * physics_dt)
+    return dict(contact_s=contact.tolist(), near_miss_s=near.tolist(),
+                contacts=int(contact.size), near_misses=int(near.size))  # fmt: skip
+
+
+def _clearance_plot(plt, out: Path, episodes: dict, physics_dt: float) -> str:
+    fig, axes = plt.subplots(len(episodes), 1, figsize=(7, 1.6 + 1.3 * len(episodes)),
+                             sharex=True, squeeze=False)  # fmt: skip
+    for ax, (arm, ep) in zip(axes[:, 0], episodes.items()):
+        d = np.asarray(ep.min_distance)
+        t = physics_dt * (1 + np.arange(d.size))
+        ev = near_misses(ep, physics_dt)
+        ax.plot(t, 100 * d, lw=0.7, color="0.3")
+        ax.axhline(100 * NEAR_MISS_M, color="orange", lw=0.6, ls="--")
+        near = f"near miss (< {100 * NEAR_MISS_M:.0f} cm): {ev['near_misses']}"
+        ax.plot(ev["near_miss_s"], [100 * NEAR_MISS_M] * ev["near_misses"], "v", color="orange",
+                ms=5, label=near)  # fmt: skip
+        ax.plot(ev["contact_s"], [0.0] * ev["contacts"], "x", color="r", ms=7,
+                label=f"contact: {ev['contacts']}")  # fmt: skip
+        ax.set_ylim(bottom=min(-2.0, 100 * float(np.min(d, initial=0.0))))
+        ax.set_ylabel("cm")
+        ax.set_title(f"robot-human distance, {_ARM_NAMES.get(arm, arm)}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(out / "clearance.png", dpi=110)
+    plt.close(fig)
+    return "clearance.png"
+
+
+def _plots(out: Path, episodes: dict, delta: float, physics_dt: float) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    ep_pred, ep_nopred = episodes["pred"], episodes["nopred"]
     written = []
     recs = [s for s in ep_pred.steps if s.get("hand_plot") is not None]
     if recs:
@@ -108,11 +156,35 @@ def _plots(out: Path, ep_pred, ep_nopred, delta: float, fps: float) -> list[str]
     fig.savefig(out / "accelerations.png", dpi=110)
     plt.close(fig)
     written.append("accelerations.png")
+    written.append(_clearance_plot(plt, out, episodes, physics_dt))
     return written
 
 
+def _markers(ep, tau: float) -> list:
+    """What the GIF draws over the scene at time tau: the latest prediction's hands per
+    action hypothesis (weight >= 0.05) half-way and at the end of the horizon (translucent
+    orange, radius 2 sd, opacity with the weight), unless the person was waiting, and the
+    robot's committed flange path over the next second (green)."""
+    steps = [s for s in ep.steps if s["t"] <= tau + 1e-9]
+    marks = []
+    rec = next((s["hand"] for s in reversed(steps) if s.get("hand") is not None), None)
+    if rec is not None and "hands_mean" in rec and not rec.get("waiting"):
+        n_f = rec["hands_mean"].shape[1]
+        for a in np.flatnonzero(rec["proba"] >= 0.05):
+            for j in (n_f // 2 - 1, n_f - 1):
+                for h in range(2):
+                    r = float(np.clip(2 * np.max(rec["hands_sd"][a, j, h]), 0.02, 0.2))
+                    alpha = 0.1 + 0.3 * float(rec["proba"][a])
+                    marks.append((rec["hands_mean"][a, j, h], r, (1.0, 0.45, 0.1, alpha)))
+    path = next((s["track_flange"] for s in reversed(steps) if "track_flange" in s), None)
+    if path is not None:
+        marks += [(p, 0.015, (0.1, 0.8, 0.2, 0.9)) for p in path]
+    return marks
+
+
 def _video(out: Path, ws, ep, max_frames: int = 120) -> str:
-    """Render the episode; returns what happened (the file name or why it was skipped)."""
+    """Render the episode with the predicted hands and the committed track drawn in
+    (``_markers``); returns what happened (the file name or why it was skipped)."""
     try:
         scene = sim.build_scene(ws)
         stride = max(1, int(np.ceil(len(ep.times) / max_frames)))
@@ -123,7 +195,7 @@ def _video(out: Path, ws, ep, max_frames: int = 120) -> str:
                 if ep.human is not None and np.all(np.isfinite(ep.human[i])):
                     scene.set_human(ep.human[i])
                 scene.forward()
-                frames.append(r.render())
+                frames.append(r.render(markers=_markers(ep, float(ep.times[i]))))
         dt = (ep.times[1] - ep.times[0]) * stride
         sim.write_gif(frames, out / "episode.gif", fps=max(1, int(round(1 / dt))))
         return "episode.gif"
@@ -185,7 +257,8 @@ def run_demo(
         stages.update(1 if k == seeds[-1] else 0)
     stages.update(1 - (cfg.seeds > 0))
     row = sim.table_row(sc, runs, seeds=seeds, train_s=train_s)
-    files = _plots(out, episodes["pred"], episodes["nopred"], sc.delta, ws.task.fps)
+    files = _plots(out, episodes, sc.delta, cfg.loop.physics_dt)
+    events = {arm: near_misses(ep, cfg.loop.physics_dt) for arm, ep in episodes.items()}
     stages.update()
     video = _video(out, ws, episodes["pred"])
     if video.endswith(".gif"):
@@ -195,6 +268,7 @@ def run_demo(
     results = dict(
         scenario=row, train_s=train_s, policy_s=policy_s, fit_report=pred.fit_report_
         if model is None else None, episodes=row["episodes"], files=files, video=video,
+        events=events,
     )  # fmt: skip
     (out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
     print("\niamp-jax closed loop, Table I row 1x4 (ours: mean over seeds; paper beside)")

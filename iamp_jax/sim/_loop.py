@@ -93,6 +93,11 @@ def _executes(track: Track, times, path, prob, pcfg) -> planner.Verification:
     return _verify(jnp.asarray(path, jnp.float32), prob, pcfg, executed=motion)
 
 
+TRACK_AHEAD_S = 1.0
+"""How far ahead each step records the committed track's flange path
+(``Episode.steps[i]["track_flange"]``), s."""
+
+
 @jax.jit
 def _flanges(robot, q):
     return jax.vmap(robot.flange)(q)[:, :3, 3]
@@ -669,9 +674,13 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     kept=kept is not None, escape=escape, duration=float(end - t_s),
                     why=why, start=float(t_s), detour=detour, yielded=yielded is not None,
                 )  # fmt: skip
-        steps.append(step)
         # ---- execute [t, t_next] with MuJoCo ground truth ------------------------------
         phys = t + cfg.physics_dt * (np.arange(int(round(dt / cfg.physics_dt))) + 1)
+        # the committed track's flange over the next TRACK_AHEAD_S (the demo's GIF draws it;
+        # sampled at the physics steps' count, so no new program is compiled)
+        ahead = t_next + np.linspace(0.0, TRACK_AHEAD_S, phys.size)
+        step["track_flange"] = np.asarray(_flanges(robot, track(ahead).astype(np.float32)))[::5]
+        steps.append(step)
         qs = track(phys)
         qds = np.stack([track.velocity(x) for x in phys]) if position else None
         flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import metrics, planner
-from ..human import synthetic
+from ..human import KINECT_UPPER_10, synthetic
 from ..predict import constant_velocity
 from ._workspace import Workspace
 
@@ -116,13 +116,19 @@ def human_obstacle(
 def hand_record(pred, filled, k, n_f, fps) -> dict:
     """What the MHD figures score of one prediction made at sensed frame ``k`` from the
     gap-filled window ``filled`` (n_p, J, 3): the eq. 4 mixture's mean and sd (n_f, J, 3),
-    constant velocity over the same frames, and the pose held still."""
+    constant velocity over the same frames, the pose held still, and per action
+    hypothesis its weight (A,) and the hands' mean and sd (A, n_f, 2, 3; right, left)."""
     proba = np.asarray(pred.action_proba)[:, None, None, None]
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
     mean = np.sum(proba * means, 0)
     mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
     cv = np.asarray(cv_forecast(filled[None].astype(np.float32), n_f, fps))[0]
-    return dict(k=int(k), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv, hold=filled[-1])
+    hands = [KINECT_UPPER_10.joints.index(n) for n in ("hand_right", "hand_left")]
+    return dict(
+        k=int(k), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv, hold=filled[-1],
+        proba=proba[:, 0, 0, 0], hands_mean=means[:, :, hands],
+        hands_sd=np.sqrt(np.maximum(var[:, :, hands], 0)),
+    )  # fmt: skip
 
 
 def score_frames(predictor, person, obs_buf, valid_buf, n_p, n_f, fps, objects_at, step=2):

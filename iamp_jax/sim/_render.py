@@ -164,12 +164,29 @@ class SceneRenderer:
         self.camera = camera
         self._r = _renderer(m, height, width, _CHOICE["cls"])
 
-    def render(self) -> np.ndarray:
-        """(H, W, 3) uint8 RGB frame of the scene's current state."""
+    def render(self, markers=()) -> np.ndarray:
+        """(H, W, 3) uint8 RGB frame of the scene's current state.
+
+        Args:
+          markers: spheres drawn into this frame only (not part of the model, no
+            contacts): ``(position (3,) m, radius m, rgba (4,) in [0, 1])`` each, e.g. the
+            predicted person or the robot's committed track. Past the scene's free
+            visual slots the rest are left out.
+        """
         if self._r is None:
             raise ValueError("this SceneRenderer is closed; open a new one with scene.renderer().")
         self.scene._fresh()
         self._r.update_scene(self.scene.data, camera=self.camera)
+        scn = self._r.scene
+        for pos, radius, rgba in markers:
+            if scn.ngeom >= scn.maxgeom:
+                break
+            mujoco.mjv_initGeom(
+                scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                np.array([radius, 0.0, 0.0]), np.asarray(pos, np.float64),
+                np.eye(3).ravel(), np.asarray(rgba, np.float32),
+            )  # fmt: skip
+            scn.ngeom += 1
         return np.array(self._r.render(), dtype=np.uint8)
 
     def close(self) -> None:

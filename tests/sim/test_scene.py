@@ -242,8 +242,15 @@ def test_render_and_gif(scene, tmp_path):
         a = r.render()
         scene.set_robot(Q)
         b = r.render()
+        # a marker sphere (drawn only, no contact) changes the frame, the next frame is clean
+        n_geoms = scene.model.ngeom
+        point = forearm(scene)[0]  # on the arm, in view
+        marked = r.render(markers=[(point, 0.08, (1.0, 0.0, 0.0, 1.0))])
+        again = r.render()
     assert a.shape == (120, 160, 3) and a.dtype == np.uint8 and a.std() > 0
     assert np.abs(a.astype(int) - b).sum() > 0  # the frame follows the state
+    assert np.abs(marked.astype(int) - b).sum() > 0 and np.array_equal(again, b)
+    assert scene.model.ngeom == n_geoms  # markers are not in the model
     with pytest.raises(ValueError, match="closed"):
         r.render()
     with pytest.raises(ValueError, match="unknown camera"):
