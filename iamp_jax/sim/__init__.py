@@ -1,8 +1,12 @@
 """Closed-loop simulation: the MuJoCo scene, the simulated person, the replanning loop and
 the named scenarios of the paper's Tables I and II (paper V, VII)."""
 
+from ._loop import Dwell as Dwell
 from ._loop import Episode as Episode
 from ._loop import LoopConfig as LoopConfig
+from ._loop import Move as Move
+from ._loop import MoveQuery as MoveQuery
+from ._loop import Phase as Phase
 from ._loop import run_episode as run_episode
 from ._loop import warm_up as warm_up
 from ._metrics import TOP_FRACTION as TOP_FRACTION
@@ -55,6 +59,10 @@ __all__: list[str] = [
     "BEHAVIOURS",
     "LoopConfig",
     "Episode",
+    "Move",
+    "Dwell",
+    "Phase",
+    "MoveQuery",
     "EpisodeMetrics",
     "PairedRatio",
     "TOP_FRACTION",

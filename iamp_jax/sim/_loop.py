@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -75,7 +76,7 @@ from ._timing import J_FLOOR, accel_integral, nominal_duration, retimed, waypoin
 from ._track import Track
 from ._workspace import Workspace
 
-__all__ = ["LoopConfig", "Episode", "run_episode", "warm_up"]
+__all__ = ["LoopConfig", "Episode", "Move", "Dwell", "Phase", "MoveQuery", "run_episode", "warm_up"]
 
 RECHECK_MIN_S = 0.1
 """s: a move whose committed track ends sooner than this after the next step's start is
@@ -159,18 +160,14 @@ class LoopConfig:
             limit_fraction=0.6,
         )
     )
-    """The planner of every step. The dynamic window (0, 9) covers the first 2 steps
-    (``waypoint_grid``); the static cost asks for 4 cm of clearance (the tool passes 3
-    cm above the table at picks and places, and the check between waypoints is stricter
-    than the cost at them); every step runs all 40 iterations (no early stopping: the Table I/II
-    figures were measured so). ``risk="pair"`` is the paper's eq. 7, used to reproduce its tables
-    (docs/design.md §5.7); pass ``risk="body"`` for the whole-body union bound. ``bound="min"``
-    (eq. 11 and the box bound) is the bound the Tables I/II figures were measured with; the
-    tighter default grid bound makes a plan about 3x slower (issue 9/12) and is not yet
-    measured in the loop. With the
-    covariant update (and the acceleration weight below) eq. 12 on 1x4 went from 21.7 and
-    21.5 to 7.4 and 13.2 with prediction (seeds 0 and 1), and over Table I without
-    prediction from 2.8-6.4 to 0.7-2.3."""
+    """The planner of every step: 16 waypoints, 8 starts, all 40 iterations (no early
+    stopping), the covariant update. The dynamic window (0, 9) covers the first 2 steps
+    (``waypoint_grid``); the static cost asks for 2.5 cm of clearance. ``risk="pair"`` is
+    the paper's eq. 7, used to reproduce its tables (docs/design.md §5.7); pass
+    ``risk="body"`` for the whole-body union bound. ``bound="min"`` (eq. 11 and the box
+    bound): the bound the Tables I/II figures were measured with; the tighter grid bound
+    let the arms come closer and touch the person (docs/closed-loop.md, "The grid bound
+    in the loop")."""
     weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=5e-2, static=1e4))
     """Cost weights of every plan (traced: changing them does not recompile). The
     acceleration weight is 50x the planner's default: eq. 12 is the loop's figure of
@@ -280,6 +277,61 @@ class LoopConfig:
             raise ValueError(
                 f"slow_down must be >= 1 (1: no slower alternative), got {self.slow_down}."
             )
+
+
+@dataclass(slots=True)
+class Move:
+    """A phase of the robot's task: move to ``goal``. The loop sets its timing as it plans."""
+
+    goal: np.ndarray
+    """(dof,) joint angles to reach, rad."""
+    obj: int | None
+    """The object fetched (None: going home)."""
+    what: str
+    """"pick", "place" or "home"."""
+    start: float = float("nan")
+    """When the move starts, s."""
+    end: float = float("nan")
+    """When it arrives (moved later by replanning and braking), s."""
+    planned: bool = False
+    """Whether a plan of it has been committed."""
+
+
+@dataclass(slots=True)
+class Dwell:
+    """A phase of the robot's task: hold the pose for ``s`` (grasp or release)."""
+
+    s: float
+    """How long, s."""
+    obj: int
+    """The object grasped or released."""
+    what: str
+    """"grasp" or "release"."""
+    until: float = float("nan")
+    """When it ends (set as it starts; cut short by a failed re-check), s."""
+
+
+class MoveQuery(NamedTuple):
+    """A move to plan, or to re-check, from the robot's state at its start."""
+
+    start: float
+    """When the move starts, s."""
+    q: np.ndarray
+    """(dof,) joint angles then, rad."""
+    qd: np.ndarray
+    """(dof,) joint velocities then, rad / s."""
+    goal: np.ndarray
+    """(dof,) where it ends, rad."""
+    objects: np.ndarray
+    """(n_objects, 3) object positions given to the predictor, m."""
+    frame: int
+    """The last sensed frame the prediction uses."""
+    seed: int
+    """The planner's seed (the step's index)."""
+
+
+Phase = Move | Dwell
+"""What the robot does: the queue of a fetch is Move, Dwell, Move, Dwell."""
 
 
 @dataclass
@@ -426,9 +478,9 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
     def predict(move, end, warm_path):
         """The person at the move's waypoint times, as its planning problem.
 
-        move: (start time, q, qd, goal, object positions, sensed frame, seed); end: when
-        it arrives, s; warm_path: ``times -> (T, dof)`` warm start, or None. Returns
-        (times, problem, warm start, prediction ms, hand record)."""
+        move: the ``MoveQuery``; end: when it arrives, s; warm_path: ``times -> (T, dof)``
+        warm start, or None. Returns (times, problem, warm start, prediction ms, hand
+        record)."""
         t_s, q1, qd1, goal, objects, k_obs, seed = move
         # eq. 6's window: within the prediction's horizon, and at least the executed step
         horizon = max(min(cfg.window_s, k_obs / fps + n_f / fps - t_s), cfg.step_s)
@@ -485,13 +537,13 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
             if phase is None:
                 if queue:
                     phase = queue.pop(0)
-                    if phase["kind"] == "move":
+                    if isinstance(phase, Move):
                         start = max(t_next, move_from) if cfg.start_after_dwell else t_next
-                        phase["start"] = start
-                        phase["end"] = start + nominal_duration(
-                            ws, track(start), phase["goal"], cfg.min_move_s
+                        phase.start = start
+                        phase.end = start + nominal_duration(
+                            ws, track(start), phase.goal, cfg.min_move_s
                         )
-                        phase["planned"] = False
+                        phase.planned = False
                     continue
                 options = [a for a in ids if a not in fetched and a not in (fetch_rec or {})]
                 if fetch_rec is not None:
@@ -506,70 +558,71 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     i = ids.index(a)
                     fetch_rec = dict(state=p, action=a, delay=0.0, start=t_next)
                     queue = [
-                        dict(kind="move", goal=ws.q_pick[i], obj=a, what="pick"),
-                        dict(kind="dwell", s=cfg.grasp_s, obj=a, what="grasp"),
-                        dict(kind="move", goal=ws.q_place[i], obj=a, what="place"),
-                        dict(kind="dwell", s=cfg.grasp_s, obj=a, what="release"),
+                        Move(goal=ws.q_pick[i], obj=a, what="pick"),
+                        Dwell(s=cfg.grasp_s, obj=a, what="grasp"),
+                        Move(goal=ws.q_place[i], obj=a, what="place"),
+                        Dwell(s=cfg.grasp_s, obj=a, what="release"),
                     ]
                     continue
                 if np.max(np.abs(track(t_next) - ws.q_home)) > 1e-3:
-                    queue = [dict(kind="move", goal=ws.q_home, obj=None, what="home")]
+                    queue = [Move(goal=ws.q_home, obj=None, what="home")]
                     continue
                 break
-            if phase["kind"] == "move":
-                if phase["planned"] and phase["end"] <= t_next + 1e-9:
+            if isinstance(phase, Move):
+                if phase.planned and phase.end <= t_next + 1e-9:
                     nxt = queue[0] if queue else None
-                    if nxt is not None and nxt["kind"] == "dwell":
+                    if isinstance(nxt, Dwell):
                         queue.pop(0)
-                        nxt["until"] = phase["end"] + nxt["s"]
-                        events.append((phase["end"], nxt["what"], nxt["obj"]))
+                        nxt.until = phase.end + nxt.s
+                        events.append((phase.end, nxt.what, nxt.obj))
                         phase = nxt
                     else:
                         phase = None
                     continue
                 break
-            if phase["kind"] == "dwell":
+            if isinstance(phase, Dwell):
                 # with start_after_dwell, a dwell that ends within the next step hands over
                 # now: the next move is planned to start at its end
                 ends = t_next + dt - 1e-9 if cfg.start_after_dwell else t_next + 1e-9
-                if phase["until"] <= ends:
-                    if phase["what"] == "release":
-                        fetched.append(phase["obj"])
-                    move_from = phase["until"]
+                if phase.until <= ends:
+                    if phase.what == "release":
+                        fetched.append(phase.obj)
+                    move_from = phase.until
                     phase = None
                     continue
                 if cfg.recheck and k_sensed >= 0 and dwell_check is None:
                     # the held pose against the latest prediction: where holding breaks
                     # the bound, the dwell ends now and the next move is planned at once
                     q = track(t_next)
-                    move = (t_next, q, np.zeros_like(q), q, objects_now(), k_sensed, len(steps))
+                    rest = np.zeros_like(q)
+                    move = MoveQuery(t_next, q, rest, q, objects_now(), k_sensed, len(steps))
                     chk, *_, ms, _ = recheck(move, t_next + cfg.min_move_s)
                     ok = bool(chk.feasible)
-                    dwell_check = dict(ok=ok, bound=float(chk.max_bound), what=phase["what"])
+                    dwell_check = dict(ok=ok, bound=float(chk.max_bound), what=phase.what)
                     tally.pred_ms.append(ms)
                     if not ok:
                         tally.dwells_cut += 1
-                        phase["until"] = t_next
+                        phase.until = t_next
                         continue
                 break
         # ---- sense, predict and plan the move ------------------------------------------
-        step = dict(t=t, status=None, what=None if phase is None else phase.get("what"))
+        step = dict(t=t, status=None, what=None if phase is None else phase.what)
         if dwell_check is not None:
             step["dwell"] = dwell_check
-        if phase is not None and phase["kind"] == "move" and k_sensed >= 0:
-            t_s = t_next if phase["planned"] else max(t_next, phase["start"])  # plan start
+        if isinstance(phase, Move) and k_sensed >= 0:
+            t_s = t_next if phase.planned else max(t_next, phase.start)  # plan start
             q1 = track(t_s)
-            qd1 = track.velocity(t_s) if phase["planned"] else np.zeros_like(q1)
-            remaining = phase["end"] - t_s
+            qd1 = track.velocity(t_s) if phase.planned else np.zeros_like(q1)
+            remaining = phase.end - t_s
             objects = objects_now()
             checked = None
             if (
-                cfg.recheck and phase["planned"] and remaining < 2 * dt
+                cfg.recheck and phase.planned and remaining < 2 * dt
                 and track.end - t_s >= RECHECK_MIN_S
             ):  # fmt: skip
                 # the last second: the committed motion against the latest prediction,
                 # re-committed as checked (the spline through its own samples), or replanned
-                move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
+                move = MoveQuery(t_s, q1, qd1, phase.goal, objects, k_sensed, len(steps))
                 chk, times, warm, ms, hand = recheck(move, track.end)
                 tally.pred_ms.append(ms)
                 checked = dict(ok=bool(chk.feasible), bound=float(chk.max_bound))
@@ -578,14 +631,14 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                 else:
                     tally.rechecks_failed += 1
                 step.update(recheck=checked, hand=hand, predict_ms=ms)
-            if not phase["planned"] or remaining >= 2 * dt or (checked and not checked["ok"]):
+            if not phase.planned or remaining >= 2 * dt or (checked and not checked["ok"]):
                 at_rest = not np.any(np.abs(qd1) > 1e-6)
                 floor = cfg.min_move_s if at_rest else 2 * dt
-                end = max(phase["end"], t_s + nominal_duration(ws, q1, phase["goal"], floor))
-                phase["end"] = end
-                move = (t_s, q1, qd1, phase["goal"], objects, k_sensed, len(steps))
+                end = max(phase.end, t_s + nominal_duration(ws, q1, phase.goal, floor))
+                phase.end = end
+                move = MoveQuery(t_s, q1, qd1, phase.goal, objects, k_sensed, len(steps))
                 times, prob, res, warm, ms, hand, p_ms = solve(
-                    move, end, track if phase["planned"] else None
+                    move, end, track if phase.planned else None
                 )
                 tally.pred_ms.append(ms)
                 yielded = detour = None
@@ -595,7 +648,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                         cfg, solve, move, (times, prob, res, warm), end, at_rest, tally,
                         waiting=bool(hand and hand.get("waiting")),
                     )  # fmt: skip
-                    phase["end"] = end
+                    phase.end = end
                     p_ms += 1e3 * (time.perf_counter() - t0)
                 tally.plan_ms.append(p_ms)
                 tally.plan_steps += 1
@@ -628,7 +681,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     # the committed motion or the plain min-jerk line, checked against the
                     # new prediction (as executed), may still do
                     line = np.asarray(_line(prob, pcfg)[0], np.float64)
-                    reaches = warm is not None and np.max(np.abs(warm[-1] - phase["goal"])) < 1e-3
+                    reaches = warm is not None and np.max(np.abs(warm[-1] - phase.goal)) < 1e-3
                     for cand in ([warm] if reaches else []) + [line]:
                         if bool(_verify(jnp.asarray(cand, jnp.float32), prob, pcfg).feasible) and (
                             bool(_executes(track, times, cand, prob, pcfg).feasible)
@@ -642,7 +695,7 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                     tally.delay += dt
                     if fetch_rec is not None:
                         fetch_rec["delay"] += dt
-                    phase["end"] = end + dt
+                    phase.end = end + dt
                 elif ran_ok or kept is not None:
                     tally.ok_steps += 1
                     track.commit(times, traj if ran_ok else kept)
@@ -665,8 +718,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
                                 break
                     tally.escapes += int(escape)
                     track.commit(times, traj)
-                    phase["end"] = end + dt
-                phase["planned"] = True
+                    phase.end = end + dt
+                phase.planned = True
                 step.update(
                     status=int(res.status), bound=float(res.max_bound), plan_ms=tally.plan_ms[-1],
                     predict_ms=ms, hand=hand, braking=not ran_ok and kept is None,
@@ -684,8 +737,8 @@ def _run(ws, predictor, person, sensor, scene, choose, cfg, spheres, n_p, n_f, f
         qs = track(phys)
         qds = np.stack([track.velocity(x) for x in phys]) if position else None
         flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))
-        delivering = phase is not None and phase.get("what") == "place"
-        goal = ws.targets[ids.index(phase["obj"])] if delivering else None
+        delivering = isinstance(phase, Move) and phase.what == "place"
+        goal = ws.targets[ids.index(phase.obj)] if delivering else None
         # every object fetched and the arm at rest at home: nothing will move near the
         # last release again, though home may lie within clear_m of it
         parked = phase is None and not queue and len(fetched) == A
@@ -763,7 +816,7 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally, waiting=False):
     Args:
       cfg: the ``LoopConfig``.
       solve: ``solve(move, end, warm_path) -> (times, prob, res, warm, ...)`` (``_run``).
-      move: the move's (start time, q, qd, goal, objects, sensed frame, seed).
+      move: the move (``MoveQuery``).
       plan: the ok plan's (times, prob, res, warm).
       end: its arrival time, s.
       at_rest: whether the robot starts the move at rest.
@@ -777,7 +830,7 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally, waiting=False):
       instead, or None.
     """
     pcfg = cfg.planner
-    t_s, qd1 = move[0], move[2]
+    t_s, qd1 = move.start, move.qd
     times, prob, res, _ = plan
     J = accel_integral(res.trajectory, times - t_s, qd1)
     J0 = max(accel_integral(_line(prob, pcfg)[0], times - t_s, qd1), J_FLOOR)

@@ -579,7 +579,7 @@ def test_the_arm_does_not_yield_to_a_person_who_waits_for_it():
     s = np.linspace(0, 1, T)[:, None]
     bump = np.sin(np.pi * s) * np.array([0.0, -0.5, 0.6, 0.0, 0.5, 0.0, 0.0])  # a swerve
     res = SimpleNamespace(trajectory=jnp.asarray(q0 + s * (goal - q0) + bump, jnp.float32), ok=True)
-    move = (0.0, q0, qd, goal, None, 0, 0)
+    move = sim.MoveQuery(0.0, q0, qd, goal, None, 0, 0)
     args = (cfg, None, move, (times, prob, res, None), float(times[-1]), False, _Tally())
     *_, detour, yielded = _detour_rule(*args)
     assert detour > cfg.detour_ratio and yielded is not None  # it yields to a passer-by
