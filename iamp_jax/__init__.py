@@ -8,6 +8,7 @@ from . import metrics as metrics
 from . import planner as planner
 from . import predict as predict
 from . import robot as robot
+from . import ros as ros
 from . import sim as sim
 from . import task as task
 from ._cache import enable_compilation_cache as enable_compilation_cache
@@ -24,6 +25,7 @@ __all__ = [
     "task",
     "predict",
     "robot",
+    "ros",
     "planner",
     "sim",
     "plan",

@@ -32,13 +32,23 @@ def _describe(db) -> str:
     )
 
 
-def _load_like(paths, pred, fps, subjects):
+def _bag_options(args) -> dict:
+    """``load_database``'s rosbag2 options from ``--topic`` and ``--joint-order``."""
+    order = getattr(args, "joint_order", None)
+    return dict(
+        topic=getattr(args, "topic", "/skeleton"),
+        joint_order=None if not order else [j for j in ",".join(order).split(",") if j],
+    )
+
+
+def _load_like(paths, pred, fps, subjects, bag=None):
     """Test files read the way ``pred`` was trained: its skeleton and action names."""
     from . import human
 
     return human.load_database(
-        paths, pred.skeleton_, fps=fps, subjects=subjects, action_names=pred.action_names_
-    )
+        paths, pred.skeleton_, fps=fps, subjects=subjects, action_names=pred.action_names_,
+        **(bag or {}),
+    )  # fmt: skip
 
 
 def _score(pred, test, train, report: dict) -> None:
@@ -67,7 +77,9 @@ def train_command(args) -> int:
 
     try:
         skeleton = None if args.skeleton is None else human.skeleton_named(args.skeleton)
-        db = human.load_database(args.data, skeleton, fps=args.fps, subjects=args.subjects)
+        db = human.load_database(
+            args.data, skeleton, fps=args.fps, subjects=args.subjects, **_bag_options(args)
+        )
     except ValueError as e:
         return _fail(e)
     print(_describe(db))
@@ -88,7 +100,8 @@ def train_command(args) -> int:
     report = dict(demonstrations=len(db), subjects=list(db.subjects), fit_s=fit_s, model=str(path))
     if args.test:
         try:
-            _score(pred, _load_like(args.test, pred, args.fps, args.subjects), db, report)
+            test = _load_like(args.test, pred, args.fps, args.subjects, _bag_options(args))
+            _score(pred, test, db, report)
         except ValueError as e:
             return _fail(e)
     _write(report, args.json)
@@ -102,8 +115,9 @@ def evaluate_command(args) -> int:
     try:
         pred = IntentionPredictor.load(args.model)
         fps = pred.fps_ if args.fps is None else args.fps
-        test = _load_like(args.data, pred, fps, args.subjects)
-        train = None if not args.train else _load_like(args.train, pred, fps, args.subjects)
+        bag = _bag_options(args)
+        test = _load_like(args.data, pred, fps, args.subjects, bag)
+        train = None if not args.train else _load_like(args.train, pred, fps, args.subjects, bag)
         report = dict(model=str(args.model), demonstrations=len(test))
         print(_describe(test))
         _score(pred, test, train, report)

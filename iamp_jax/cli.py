@@ -78,8 +78,8 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     t.add_argument(
         "data", nargs="+",
-        help=".npz, .csv (the skeleton's joint columns), Kinect .txt, or UCR/UEA .ts series; "
-        "a folder stands for the files under it",
+        help=".npz, .csv (the skeleton's joint columns), Kinect .txt, UCR/UEA .ts series, or "
+        "a rosbag2 folder (--topic); a folder stands for the files under it",
     )  # fmt: skip
     t.add_argument("--out", required=True, metavar="MODEL", help="where to save (.npz)")
     t.add_argument(
@@ -113,6 +113,16 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="run the benchmarks in bench/ against their peers")
     b.add_argument("names", nargs="*", default=list(_BENCHES), help=f"subset of {_BENCHES}")
     for cmd in (t, e):
+        cmd.add_argument(
+            "--topic", default="/skeleton",
+            help="a rosbag2 folder's skeleton topic (geometry_msgs/msg/PoseArray, one pose "
+            "per joint; labels on TOPIC/action)",
+        )  # fmt: skip
+        cmd.add_argument(
+            "--joint-order", nargs="+", metavar="JOINT",
+            help="a rosbag2's joint names, pose by pose (space or comma separated; default: "
+            "the skeleton's order)",
+        )  # fmt: skip
         cmd.add_argument(
             "--subjects", default="file", choices=SUBJECT_RULES,
             help="name each demonstration's subject after its file (default) or its folder "

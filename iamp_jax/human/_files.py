@@ -8,7 +8,10 @@ One call takes a list of files of one format family and returns the training set
   file;
 - ``.ts`` (UCR/UEA, ``load_ts``, e.g. sktime's GunPoint): a whole set of one-point
   series per file, one demonstration per series on ``POINT_1`` (``points_database``),
-  the class strings as action names. ``.ts`` files cannot be mixed with the others.
+  the class strings as action names. ``.ts`` files cannot be mixed with the others;
+- a rosbag2 folder (``ros.read_skeleton``, extra ``[ros]``): the skeleton frames on one
+  ``geometry_msgs/msg/PoseArray`` topic (``topic``, joint order ``joint_order``), one
+  demonstration per bag.
 
 Subjects decide the predictor's cross-subject validation (``IntentionPredictor.fit``
 holds out whole subjects), so say who is who: ``subjects="folder"`` names each
@@ -50,23 +53,30 @@ def _subject(path: Path, rule: str) -> str:
     return path.parent.resolve().name if rule == "folder" else path.stem
 
 
+def _is_bag(path: Path) -> bool:
+    return path.is_dir() and (path / "metadata.yaml").is_file()
+
+
 def _expand(paths) -> list[Path]:
-    """The files ``paths`` name: a folder gives the demonstration files under it."""
+    """The files ``paths`` name: a folder gives the demonstration files under it (a
+    rosbag2 folder stands for itself)."""
     files = []
     for p in map(Path, paths):
-        if not p.is_dir():
+        if not p.is_dir() or _is_bag(p):
             files.append(p)
             continue
+        visible = [f for f in p.rglob("*")
+                   if not any(part.startswith(".") for part in f.relative_to(p).parts)]  # fmt: skip
+        bags = [f for f in visible if _is_bag(f)]
         found = sorted(
-            f
-            for f in p.rglob("*")
-            if f.is_file()
-            and f.suffix.lower() in DEMONSTRATION_SUFFIXES
-            and not any(part.startswith(".") for part in f.relative_to(p).parts)
-        )
+            [f for f in visible
+             if f.is_file() and f.suffix.lower() in DEMONSTRATION_SUFFIXES
+             and not any(b in f.parents for b in bags)] + bags
+        )  # fmt: skip
         if not found:
             raise ValueError(
-                f"folder {p} holds no demonstration files ({', '.join(DEMONSTRATION_SUFFIXES)})."
+                f"folder {p} holds no demonstration files "
+                f"({', '.join(DEMONSTRATION_SUFFIXES)}, rosbag2 folders)."
             )
         files += found
     return files
@@ -78,6 +88,8 @@ def load_database(
     fps: float = 15.0,
     subjects: str = "file",
     action_names=None,
+    topic: str = "/skeleton",
+    joint_order=None,
 ) -> MotionDatabase:
     """Read demonstration files into one ``MotionDatabase``.
 
@@ -86,12 +98,14 @@ def load_database(
         docstring). A folder stands for the demonstration files under it.
       skeleton: the joints the files hold (default ``KINECT_UPPER_10``; ``POINT_1`` for a
         tracker that gives one point per frame). ``.ts`` files are always ``POINT_1``.
-      fps: frame rate, Hz (``.npz`` files carry their own).
+      fps: frame rate, Hz (``.npz`` files and rosbag2 folders carry their own).
       subjects: "file" or "folder": what names each demonstration's subject.
       action_names: optional action names, index by index (a fitted predictor's
         ``action_names_``, to read test files the way it was trained): a ``.ts`` file's
         class strings are looked up in them, and the other formats' int labels must lie
         below their count. Default: a ``.ts`` set's sorted classes, else ``action_<k>``.
+      topic: a rosbag2's skeleton topic (``geometry_msgs/msg/PoseArray``).
+      joint_order: a rosbag2's joint names, pose by pose (default: the skeleton's).
 
     Returns:
       The database; ``meta["files"]`` lists the files read.
@@ -110,6 +124,8 @@ def load_database(
     if not files:
         raise ValueError("no demonstration files given.")
     for f in files:
+        if _is_bag(f):
+            continue
         if f.suffix.lower() not in DEMONSTRATION_SUFFIXES:
             raise ValueError(
                 f"{f}: unknown demonstration format {f.suffix!r}; use one of "
@@ -144,7 +160,11 @@ def load_database(
     demos = []
     for f in files:
         suffix, who = f.suffix.lower(), _subject(f, subjects)
-        if suffix == ".npz":
+        if _is_bag(f):
+            from ..ros import read_skeleton
+
+            d = read_skeleton(f, skeleton, topic=topic, joint_order=joint_order, subject=who)
+        elif suffix == ".npz":
             d = load_npz(f)
             d = dataclasses.replace(d, subject=who) if subjects == "folder" else d
         elif suffix == ".csv":

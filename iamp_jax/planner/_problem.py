@@ -495,3 +495,23 @@ class PlanResult:
     @property
     def status_name(self) -> str:
         return STATUS_NAMES[int(self.status)]
+
+    def to_joint_trajectory(
+        self, robot, start_velocity=None, start_acceleration=None, frame_id: str = ""
+    ):
+        """The plan as the fields of ROS ``trajectory_msgs/msg/JointTrajectory``
+        (``ros.JointTrajectory.from_plan``): per waypoint the positions, and the velocities
+        and accelerations of the executed quintic spline (from rest unless given), with
+        ``time_from_start`` since the first waypoint.
+
+        Args:
+          robot: the ``robot.Robot`` planned for (its ``joint_names``).
+          start_velocity: (dof,) rad/s at the first waypoint (default 0).
+          start_acceleration: (dof,) rad/s^2 at the first waypoint (default 0).
+          frame_id: the header's frame.
+        """
+        from ..ros import JointTrajectory
+
+        return JointTrajectory.from_plan(
+            self, robot, start_velocity, start_acceleration, frame_id=frame_id
+        )
