@@ -10,6 +10,7 @@ from . import predict as predict
 from . import robot as robot
 from . import ros as ros
 from . import sim as sim
+from . import sweep as sweep
 from . import task as task
 from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._version import __version__ as __version__
@@ -28,6 +29,7 @@ __all__ = [
     "ros",
     "planner",
     "sim",
+    "sweep",
     "plan",
     "metrics",
     "tune_xla_for_planning",

@@ -132,14 +132,25 @@ def _video(out: Path, ws, ep, max_frames: int = 120) -> str:
 
 
 def run_demo(
-    quick: bool = False, seed: int = 0, out: str | Path = "iamp-demo", model: str | None = None
+    quick: bool = False,
+    seed: int = 0,
+    out: str | Path = "iamp-demo",
+    model: str | None = None,
+    delta: float | None = None,
 ) -> dict:
-    """The main job (module docstring). Returns the results dict written to results.json."""
+    """The main job (module docstring). Returns the results dict written to results.json.
+
+    ``delta``: the confidence level in (0, 1) (default: the 1x4 row's, 0.95)."""
+    sc = sim.scenario("1x4")
+    if delta is not None:
+        from .sweep._grid import check_deltas
+
+        (delta,) = check_deltas([delta])
+        sc = dataclasses.replace(sc, delta=delta)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cfg = _config(quick)
     cfg = dataclasses.replace(cfg, train_seed=seed)
-    sc = sim.scenario("1x4")
     t0 = time.perf_counter()
     if model is not None:
         pred = IntentionPredictor.load(model)

@@ -4,6 +4,9 @@
 - ``iamp reproduce table1|table2 [--quick] [--seeds N] [--first-seed K] [--position]
   [--no-blind] [--json FILE]``: the paper's tables, ours beside theirs, on seeds K, K + 1,
   ... (default 0: new people and sensor noise on another block).
+- ``iamp sweep --delta D... [--rows R...] [--seeds N] --out DIR [--backend local|ray]
+  [--workers N] [--address HOST:PORT]``: the confidence sweep on the engine of
+  ``iamp_jax.sweep`` (``reproduce`` takes the same ``--backend``, ``--workers``).
 - ``iamp train DATA... --out MODEL [--skeleton POINT_1] [--subjects folder] [--test DATA...]``:
   train a predictor from demonstration files (``human.load_database``) and score it on
   held-out ones beside the baselines (``_train``).
@@ -32,7 +35,7 @@ from pathlib import Path
 from ._version import __version__
 
 _BENCHES = (
-    "dtw", "gak", "collision", "bound", "fk", "plan", "plan_suite", "predict", "safety",
+    "dtw", "gak", "collision", "bound", "fk", "plan", "plan_suite", "predict", "safety", "sweep",
 )  # fmt: skip
 
 
@@ -51,6 +54,11 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--json", metavar="FILE", help="also write the results JSON here")
     d.add_argument("--model", metavar="MODEL", help="a predictor saved by `iamp train`")
     d.add_argument("--seed", type=int, default=0)
+    d.add_argument(
+        "--delta", type=float, default=None,
+        help="confidence level in (0, 1): the plans' collision bound stays <= 1 - delta "
+        "(default 0.95, the 1x4 row's)",
+    )  # fmt: skip
     r = sub.add_parser("reproduce", help="reproduce the paper's Table I or II")
     r.add_argument("table", choices=["table1", "table2"])
     r.add_argument("--quick", action="store_true", help="one seed, small sizes")
@@ -70,6 +78,33 @@ def _parser() -> argparse.ArgumentParser:
         "--position", action="store_true",
         help="execute with MuJoCo position actuators instead of kinematic playback",
     )  # fmt: skip
+    from .sweep._cli import add_backend_arguments
+
+    add_backend_arguments(r)
+    r.add_argument(
+        "--out", metavar="DIR",
+        help="with --backend: append each episode to DIR/results.jsonl (a rerun skips those done)",
+    )  # fmt: skip
+    w = sub.add_parser(
+        "sweep", help="the confidence sweep: rows x deltas x seeds on a process pool or Ray",
+        description="Run rows of Table I/II at several confidence levels over seeds (every "
+        "arm), on a local process pool or a Ray cluster; writes DIR/results.jsonl (a rerun "
+        "skips the cells done), summary.txt, summary.json and sweep.png.",
+    )  # fmt: skip
+    w.add_argument("--delta", nargs="+", type=float, required=True, help="confidence levels")
+    w.add_argument("--rows", nargs="+", default=["1x4"], help="scenario names (default 1x4)")
+    w.add_argument("--seeds", type=int, default=None, help="seeds per row, delta and arm")
+    w.add_argument("--first-seed", type=int, default=None, metavar="K")
+    w.add_argument("--quick", action="store_true", help="small predictor, short episodes")
+    w.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    w.add_argument("--no-blind", action="store_true", help="skip the straight-line baseline")
+    w.add_argument("--position", action="store_true", help="MuJoCo position actuators")
+    w.add_argument("--no-plots", action="store_true", help="skip sweep.png")
+    w.add_argument(
+        "--max-time", type=float, metavar="S", help="episode length, simulated s (default: "
+        "the config's, 45 with --quick)",
+    )  # fmt: skip
+    add_backend_arguments(w, default="local")
     t = sub.add_parser(
         "train", help="train a predictor from demonstration files",
         description="Train an intention predictor on demonstration files and save it; with "
@@ -128,7 +163,7 @@ def _parser() -> argparse.ArgumentParser:
             help="name each demonstration's subject after its file (default) or its folder "
             "(one folder per person); the predictor validates across subjects",
         )  # fmt: skip
-    for cmd in (d, r, t, e):
+    for cmd in (d, r, w, t, e):
         cmd.add_argument(
             "--cache", metavar="DIR", default=os.environ.get("IAMP_CACHE_DIR") or None,
             help="keep compiled programs in DIR and reuse them in later runs "
@@ -192,7 +227,20 @@ def _reproduce(args) -> int:
         except ValueError as e:
             print(f"{flag}: {e}", file=sys.stderr)
             return 2
-    out = sim.reproduce(rows, cfg)
+    if args.backend is None:
+        for flag in ("workers", "address", "out"):
+            if getattr(args, flag) is not None:
+                print(f"--{flag} needs --backend (local, ray or inprocess)", file=sys.stderr)
+                return 2
+        out = sim.reproduce(rows, cfg)
+    else:
+        from .sweep._cli import reproduce_on_engine
+
+        try:
+            out = reproduce_on_engine(rows, cfg, args)
+        except ValueError as e:
+            print(str(e), file=sys.stderr)
+            return 2
     print(sim.format_table(out))
     if args.json:
         from ._demo import _jsonable
@@ -204,7 +252,7 @@ def _reproduce(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if args.command in ("demo", "reproduce"):
+    if args.command in ("demo", "reproduce", "sweep"):
         # the closed loop is planning-bound: XLA:CPU's multi-output fusion off makes the
         # planner about 1.3x faster to compile and to run, and LLVM loop unrolling off
         # compiles it 10-20 % faster again (``_xla``; IAMP_XLA_TUNING=0 keeps XLA's
@@ -224,7 +272,9 @@ def main(argv: list[str] | None = None) -> int:
         from ._demo import _jsonable, run_demo
 
         try:
-            results = run_demo(quick=args.quick, seed=args.seed, out=args.out, model=args.model)
+            results = run_demo(
+                quick=args.quick, seed=args.seed, out=args.out, model=args.model, delta=args.delta
+            )
         except ValueError as e:
             print(str(e), file=sys.stderr)
             return 2
@@ -234,6 +284,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "reproduce":
         return _reproduce(args)
+    if args.command == "sweep":
+        from .sweep._cli import sweep_command
+
+        return sweep_command(args)
     if args.command == "train":
         from ._train import train_command
 
