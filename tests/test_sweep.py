@@ -150,6 +150,8 @@ def test_local_pool_equals_reproduce_through_a_killed_worker(reference, tmp_path
     _same(reference, resumed)
     backends = [r["backend"] for r in resumed.records]
     assert backends.count("local") == 3 and backends.count("inprocess") == 5
+    lines = [json.loads(x) for x in path.read_text().splitlines()]  # the cut line dropped
+    assert sorted(r["key"] for r in lines) == sorted(c.key for c in GRID.cells())
 
     # iamp sweep on the finished folder: every cell is there, so it only writes the tables
     from iamp_jax.cli import main

@@ -65,6 +65,11 @@ class _Store:
 
     def __init__(self, path: Path | None):
         self.path = path
+        if path is not None and path.exists():  # drop a line cut short by a crash
+            data = path.read_bytes()
+            if data and not data.endswith(b"\n"):
+                with open(path, "r+b") as f:
+                    f.truncate(data.rfind(b"\n") + 1)
         self._f = None if path is None else open(path, "a")
 
     def write(self, rec: dict):
