@@ -119,3 +119,28 @@ def test_bad_input_is_a_clear_value_error(arm, tmp_path):
         batched.to_joint_trajectory(arm)
     with pytest.raises(ValueError, match="format"):
         ros.JointTrajectory.from_json({"points": []})
+
+
+@pytest.mark.slow
+def test_train_and_evaluate_read_rosbag2_recordings(tmp_path, capsys):
+    """Recorded tracking replays through the predictor: ``iamp train`` on one bag per
+    demonstration (a folder per person), ``iamp evaluate`` on a held-out person's bag."""
+    from iamp_jax.cli import main
+    from iamp_jax.human import synthetic
+
+    db = synthetic.table_task(
+        synthetic.TableTaskConfig(arrangement="1x4"), seed=0, n_subjects=3, demos_per_subject=1
+    )
+    for i, d in enumerate(db.demonstrations):
+        ros.write_bag(tmp_path / "rec" / f"person{i}" / "take", demonstration=d,
+                      skeleton_topic="/body")  # fmt: skip
+    model = tmp_path / "model.npz"
+    train = ["train", str(tmp_path / "rec" / "person0"), str(tmp_path / "rec" / "person1"),
+             "--subjects", "folder", "--topic", "/body", "--quick",
+             "--out", str(model)]  # fmt: skip
+    assert main(train) == 0
+    assert "2 demonstrations on KINECT_UPPER_10, 2 subjects" in capsys.readouterr().out
+    held_out = ["evaluate", str(model), str(tmp_path / "rec" / "person2"), "--topic", "/body"]
+    assert main(held_out) == 0
+    assert main([*held_out[:-1], "/camera"]) == 2
+    assert "no topic '/camera'" in capsys.readouterr().err

@@ -109,10 +109,8 @@ class _Chains:
         self.grid, cfg = grid, grid.config
         self.seeds = cfg.seed_list
         self.timings: dict = {"train_predictor_s": 0.0, "train_policy_s": 0.0}
-        self.tasks: dict = {}  # chain -> {seed: snapshot table}
-        self.blobs: dict = {}
-        trained: dict = {}
-        self.state: dict = {}
+        trained: dict = {}  # (arrangement, order) -> (database, predictor key, its bytes)
+        self.state: dict = {}  # chain -> its scenario, learning table and snapshots
         todo = [c for c in grid.cells() if c.key not in done]
         for chain in dict.fromkeys(c.chain for c in todo):
             sc = grid.scenario(*chain)
