@@ -79,10 +79,19 @@ def test_cli_sweep_refuses_bad_input_before_running(tmp_path, capsys):
     assert "in (0, 1)" in capsys.readouterr().err
     assert main(["sweep", "--delta", "0.9", "--rows", "9x9", "--out", str(tmp_path)]) == 2
     assert "unknown rows" in capsys.readouterr().err
-    assert main(["reproduce", "table1", "--workers", "2"]) == 2
-    assert "needs --backend" in capsys.readouterr().err
     assert main(["demo", "--delta", "1.0", "--out", str(tmp_path / "d")]) == 2
     assert "in (0, 1)" in capsys.readouterr().err
+    assert main(["reproduce", "table1", "--workers", "2"]) == 2
+    assert "needs --backend" in capsys.readouterr().err
+    pytest.importorskip("ray")
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.perf_counter()  # the address is tried before any training
+    assert main(["reproduce", "table1", "--rows", "2x2", "--quick", "--backend", "ray",
+                 "--address", f"127.0.0.1:{port}"]) == 2  # fmt: skip
+    assert "cannot reach the Ray cluster" in capsys.readouterr().err
+    assert time.perf_counter() - t0 < 10
 
 
 def test_cells_keys_and_chains():

@@ -229,14 +229,15 @@ def run_sweep(
     bar = _progress(len(cells), len(done), progress, "sweep")
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            episodes = isinstance(grid, EpisodeGrid)
-            chains = _Chains(grid, done, Path(tmp), log) if episodes else None
-            if chains is not None:
-                timings.update(chains.timings)
+            # the backend first: a cluster that does not answer fails before any training
             t_backend = time.perf_counter()
             if len(done) < len(cells):
                 be = make_backend(backend, workers, address)
             timings["backend_start_s"] = time.perf_counter() - t_backend
+            episodes = isinstance(grid, EpisodeGrid)
+            chains = _Chains(grid, done, Path(tmp), log) if episodes else None
+            if chains is not None:
+                timings.update(chains.timings)
             submitted: set = set()
             by_key = {c.key: c for c in cells}
             while be is not None:
