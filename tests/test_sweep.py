@@ -194,3 +194,21 @@ def test_ray_equals_reproduce_through_a_killed_worker(reference, tmp_path, monke
     _same(reference, res)
     assert {r["backend"] for r in res.records} == {"ray"}
     assert {r["workers"] for r in res.records} == {2}
+
+
+def test_a_worker_past_the_mapping_limit_drops_its_compiled_programs(monkeypatch):
+    import jax
+    import jax.numpy as jnp
+
+    if not _worker._n_maps():
+        pytest.skip("no /proc/self/maps here")
+    f = jax.jit(lambda x: x + 1)
+    f(jnp.zeros(3))
+    assert f._cache_size() == 1
+    before = _worker._STATE["clears"]
+    monkeypatch.setenv("IAMP_SWEEP_MAPS_LIMIT", str(10**9))
+    _worker._release_if_needed()
+    assert _worker._STATE["clears"] == before and f._cache_size() == 1
+    monkeypatch.setenv("IAMP_SWEEP_MAPS_LIMIT", "1")  # any process holds more
+    _worker._release_if_needed()
+    assert _worker._STATE["clears"] == before + 1 and f._cache_size() == 0
