@@ -1,7 +1,7 @@
 """Sweep throughput: cells per second on one process, the local pool and Ray.
 
-The same tiny confidence sweep (Table I row 2x2, quick sizes, 8 s episodes, deltas 0.9
-and 0.99, 2 seeds, the prediction and current-pose arms: 8 cells) runs on each backend,
+The same small confidence sweep (Table I row 2x2, quick sizes, 8 s episodes, deltas 0.9
+and 0.99, 4 seeds, the prediction and current-pose arms: 16 cells) runs on each backend,
 each in a fresh process so that no run inherits another's compiled programs:
 
 - ``inprocess``: one process, cell after cell (the single-process reference);
@@ -9,10 +9,11 @@ each in a fresh process so that no run inherits another's compiled programs:
 - ``ray``: a local Ray instance of 2 CPUs.
 
 Per backend: the driver's training (predictor and policies, the same on every backend),
-the backend's start (pool or Ray up), the compile overhead (per worker, its first cell's
-wall time minus the median of its later cells: the planner, checks and predictor compile
-there), and the cells per second of the run (``cells_per_s``: all cells over the whole
-run after training; ``steady_cells_per_s``: over the summed steady cell time divided by
+the backend's start (pool or Ray up), the compile overhead (``compile_s``, summed over
+the workers: per worker and arm, its first cell's wall time minus the median of its later
+cells of that arm, since each arm compiles programs of its own), and the cells per
+second (``cells_per_s``: all cells over the run after training and start;
+``steady_cells_per_s``: cells over their summed time less the compile overhead, divided by
 the workers). Ratios are against ``inprocess``. Run: python bench/bench_sweep.py [--json FILE]
 """
 
@@ -30,12 +31,13 @@ import json, time
 from iamp_jax import tune_xla_for_planning
 tune_xla_for_planning()
 from iamp_jax import sim, sweep
-cfg = sim.ReproduceConfig.quick(seeds=2, blind=False, loop=sim.LoopConfig(max_time_s=8.0))
+cfg = sim.ReproduceConfig.quick(seeds=4, blind=False, loop=sim.LoopConfig(max_time_s=8.0))
 grid = sweep.EpisodeGrid(("2x2",), (0.9, 0.99), cfg)
 t0 = time.perf_counter()
 res = sweep.run_sweep(grid, backend={backend!r}, workers=2, progress=False, log=None)
 wall = time.perf_counter() - t0
-cells = [dict(pid=r["pid"], wall_s=r["wall_s"], n=r["worker_cells"]) for r in res.records]
+cells = [dict(pid=r["pid"], arm=r["arm"], wall_s=r["wall_s"], n=r["worker_cells"])
+         for r in res.records]
 print("RESULT " + json.dumps(dict(timings=res.timings, wall_s=wall, cells=cells,
                                   workers=res.records[0]["workers"])))
 """
@@ -49,26 +51,25 @@ def _one(backend: str) -> dict:
         raise RuntimeError(f"{backend} failed: {out.stderr[-800:]}")
     d = json.loads(lines[0][len("RESULT ") :])
     t = d["timings"]
-    by_pid: dict = {}
+    by_worker_arm: dict = {}
     for c in d["cells"]:
-        by_pid.setdefault(c["pid"], []).append(c)
-    compile_s, steady = [], []
-    for cells in by_pid.values():
+        by_worker_arm.setdefault((c["pid"], c["arm"]), []).append(c)
+    compile_s, total = 0.0, sum(c["wall_s"] for c in d["cells"])
+    for cells in by_worker_arm.values():
         cells = sorted(cells, key=lambda c: c["n"])
         rest = [c["wall_s"] for c in cells[1:]]
         if rest:
-            compile_s.append(max(cells[0]["wall_s"] - statistics.median(rest), 0.0))
-            steady += rest + [cells[0]["wall_s"] - compile_s[-1]]
+            compile_s += max(cells[0]["wall_s"] - statistics.median(rest), 0.0)
+    pids = {c["pid"] for c in d["cells"]}
     train = t.get("train_predictor_s", 0.0) + t.get("train_policy_s", 0.0)
     run = t["run_s"] - train - t["backend_start_s"]
     n = len(d["cells"])
-    workers = min(d["workers"], len(by_pid)) or 1
+    workers = min(d["workers"], len(pids)) or 1
     return dict(
-        backend=backend, workers=d["workers"], processes=len(by_pid), cells=n,
-        train_s=train, start_s=t["backend_start_s"],
-        compile_s=statistics.mean(compile_s) if compile_s else float("nan"),
-        run_s=run, cells_per_s=n / run,
-        steady_cells_per_s=n / (sum(steady) / workers) if steady else float("nan"),
+        backend=backend, workers=d["workers"], processes=len(pids), cells=n,
+        train_s=train, start_s=t["backend_start_s"], compile_s=compile_s,
+        run_s=run, cells_per_s=n / run, cell_s=(total - compile_s) / n,
+        steady_cells_per_s=n / ((total - compile_s) / workers),
     )  # fmt: skip
 
 
