@@ -8,7 +8,9 @@ from . import metrics as metrics
 from . import planner as planner
 from . import predict as predict
 from . import robot as robot
+from . import ros as ros
 from . import sim as sim
+from . import sweep as sweep
 from . import task as task
 from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._version import __version__ as __version__
@@ -24,8 +26,10 @@ __all__ = [
     "task",
     "predict",
     "robot",
+    "ros",
     "planner",
     "sim",
+    "sweep",
     "plan",
     "metrics",
     "tune_xla_for_planning",
