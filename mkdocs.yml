@@ -61,6 +61,8 @@ nav:
       - Bring your own robot: guides/robot.md
       - Bring your own data: guides/data.md
       - Reproducing the paper: guides/reproduce.md
+      - Sweeps, on one machine or a Ray cluster: sweep.md
+      - Trajectories out to ROS: ros.md
   - Results:
       - The closed loop: closed-loop.md
       - The anchored grid bound: grid-bound.md
@@ -79,3 +81,5 @@ nav:
       - iamp_jax.planner: api/planner.md
       - iamp_jax.sim: api/sim.md
       - iamp_jax.metrics: api/metrics.md
+      - iamp_jax.sweep: api/sweep.md
+      - iamp_jax.ros: api/ros.md

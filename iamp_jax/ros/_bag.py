@@ -135,7 +135,8 @@ def write_bag(
       demonstration: a ``human.Demonstration`` whose frames go to ``skeleton_topic`` (as
         ``PoseArray``, module docstring), frame t at ``start_s + t / fps`` s, with its
         labels on ``<skeleton_topic>/action``.
-      trajectory_topic, skeleton_topic: the topics.
+      trajectory_topic: the trajectories' topic.
+      skeleton_topic: the skeleton frames' topic.
       frame_id: the skeleton frames' world frame.
       start_s: the time of the first skeleton frame, s.
 
