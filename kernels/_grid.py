@@ -36,9 +36,8 @@ ball falls off along axis i like a Gaussian of standard deviation
   probability along it is integrated exactly, column by column;
 - the lateral edges are the quantiles of ``N(y*_i, t_i^2)`` truncated to ``[-r, r]``, so
   every column holds a similar share of the cap's mass.
-On 53 binding pairs of status-ok plans (``planner.random_problem``, probabilities
-1e-6-1e-3), the ratio to the truth was: box bound median 50x, eq. 11 220x; uniform
-columns k = 8 3.3x (p90 6.0); anchored k = 4 3.5x (p90 5.8), k = 8 1.9x (p90 2.5, max 2.9).
+How close it comes to the truth, against the box bound and eq. 11, is measured in
+docs/grid-bound.md.
 
 **Numerics and gradients.** The intervals are ``_box``'s log-domain intervals (both ends
 reflected into the lower tail), summed with a log-sum-exp. ``lam`` comes from a few

@@ -191,7 +191,7 @@ def derivatives(q, times, qd_start):
 def box_sdf(points, poses, half):
     """Signed distance of points (..., 3) to boxes (B, 4, 4), (B, 3) -> (..., B).
 
-    Written per component: under vmap XLA:CPU runs it 1.7x faster than an einsum."""
+    Written per component, which XLA:CPU runs faster under vmap than an einsum."""
     R, t = poses[:, :3, :3], poses[:, :3, 3]
     rel = points[..., None, :] - t  # (..., B, 3)
     d = [
@@ -377,7 +377,7 @@ def _screen(mu, vol: CovFactors, box, center, radius):
 
     With ``box`` factors (``bound="grid"``): ``log_box_screen_pairs``, the box bound with
     Mills-ratio tails, which is >= the box bound >= the grid bound. Otherwise
-    (``"min"``, ``"volume"``, as measured before the grid bound): every point of the ball
+    (``"min"``, ``"volume"``): every point of the ball
     is at least ``d = max(0, ||mu - o|| - r)`` from mu, and
     ``(x - mu)^T S^-1 (x - mu) >= ||x - mu||^2 / w_max >= d^2 / ||S||_F``, so
     ``log V + log N_max - d^2 / (2 ||S||_F)`` is >= eq. 11's log bound (and the box

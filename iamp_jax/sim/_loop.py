@@ -197,24 +197,19 @@ class LoopConfig:
     a reach that cannot start yet). False: the predictor's mixture at every step."""
     condition_on_task: bool = False
     """With ``task_aware``, also condition the predictor's action weights on the actions
-    that can be under way (``predict(available=)``). Off by default: on 1x4 (seeds 0-5) it
-    gave eq. 12 7.0 against 6.7 without, and it narrowed the mixture of the waving person
-    of Table II (whom no training set contained) to the reach hypotheses, who then
-    touched the robot for 2.08 s over 2 episodes against 0.39 s. On the scene with
-    conflicts, with the task order in the availability and the catch-all keeping its
-    weight (1x4, (0,2)->(1,3), delta 0.95 / 0.99; seeds 0, 101, 102): 6.32 against 5.73,
-    1 contact either way."""
+    that can be under way (``predict(available=)``). Default off: it was rougher in the
+    loop, and it narrows the mixture of a person doing what no demonstration showed (Table
+    II's waving person) to the reach hypotheses (docs/closed-loop.md)."""
     rest_m: float = 0.045
     rest_s: float = 1.0
     """The person is at rest when every tracked joint, smoothed over 3 frames, stayed
-    within ``rest_m`` (m) of its mean over the last ``rest_s`` (s). In 1 s a reach moves
-    the hand 20-60 cm, and the waving person's 0.5 Hz, +-15 cm sweep at least 6 cm from
-    its mean, even at its turn; the smoothed sensor jitter stays under 3 cm."""
+    within ``rest_m`` (m) of its mean over the last ``rest_s`` (s); defaults 4.5 cm and
+    1 s (between the smoothed sensor jitter and the motion of a reach or a wave)."""
     clear_m: float = 0.15
     """An object counts as delivered, for the person and for the task-aware prediction,
     once the gripper has released it and moved this far from where it let go, m; or once
     every object is fetched and the arm rests at home (home may lie within ``clear_m`` of
-    the last release). 0 (the default): from the release on; the person then reaches
+    the last release). Default 0.15 m. 0: from the release on; the person then reaches
     after their reaction time (``TableTaskConfig.idle``, 0.3-0.6 s) while the gripper
     leaves (paper VII: the person picks up what the robot delivers, "which can cause
     collisions with the robot arm")."""
