@@ -21,7 +21,21 @@ import os
 import warnings
 from pathlib import Path
 
-__all__ = ["enable_compilation_cache"]
+__all__ = ["enable_compilation_cache", "memory_maps"]
+
+
+def memory_maps() -> int:
+    """How many memory mappings this process holds (0 without procfs). Every compiled
+    XLA:CPU program holds some (a planner program about 1,800), and a process past the
+    kernel's limit (``vm.max_map_count``, 65530 by default) crashes in LLVM; long-lived
+    processes (test workers, sweep workers) drop JAX's compiled programs above a
+    threshold."""
+    try:
+        with open("/proc/self/maps") as f:
+            return sum(1 for _ in f)
+    except OSError:  # no procfs
+        return 0
+
 
 MIN_COMPILE_S = 0.5
 """Programs that compile faster than this are not written (eager code's small ops)."""

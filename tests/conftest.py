@@ -37,6 +37,8 @@ import jax  # noqa: E402  (after the cache and XLA settings are in the environme
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from iamp_jax._cache import memory_maps  # noqa: E402
+
 if "JAX_COMPILATION_CACHE_DIR" in os.environ:
     jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ:
@@ -60,18 +62,10 @@ def pytest_unconfigure(config):
 _MAPS_LIMIT = int(os.environ.get("IAMP_TEST_MAPS_LIMIT", "40000"))
 
 
-def _n_maps() -> int:
-    try:
-        with open("/proc/self/maps") as f:
-            return sum(1 for _ in f)
-    except OSError:  # no procfs
-        return 0
-
-
 @pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
     yield
-    if _n_maps() > _MAPS_LIMIT:
+    if memory_maps() > _MAPS_LIMIT:
         jax.clear_caches()
 
 

@@ -20,6 +20,8 @@ import socket
 import tempfile
 import time
 
+from .._cache import memory_maps
+
 __all__ = ["run_cell", "init_worker", "MAPS_LIMIT", "WORKER_ENV", "KILL_ENV"]
 
 MAPS_LIMIT = int(os.environ.get("IAMP_SWEEP_MAPS_LIMIT", "40000"))
@@ -45,17 +47,9 @@ def init_worker(env: dict) -> None:
     os.environ.update(env)
 
 
-def _n_maps() -> int:
-    try:
-        with open("/proc/self/maps") as f:
-            return sum(1 for _ in f)
-    except OSError:  # no procfs
-        return 0
-
-
 def _release_if_needed() -> None:
     limit = int(os.environ.get("IAMP_SWEEP_MAPS_LIMIT", MAPS_LIMIT))
-    if _n_maps() > limit:
+    if memory_maps() > limit:
         import jax
 
         jax.clear_caches()

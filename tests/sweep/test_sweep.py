@@ -200,7 +200,9 @@ def test_a_worker_past_the_mapping_limit_drops_its_compiled_programs(monkeypatch
     import jax
     import jax.numpy as jnp
 
-    if not _worker._n_maps():
+    from iamp_jax._cache import memory_maps
+
+    if not memory_maps():
         pytest.skip("no /proc/self/maps here")
     f = jax.jit(lambda x: x + 1)
     f(jnp.zeros(3))
