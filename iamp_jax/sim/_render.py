@@ -172,6 +172,10 @@ class SceneRenderer:
             contacts): ``(position (3,) m, radius m, rgba (4,) in [0, 1])`` each, e.g. the
             predicted person or the robot's committed track. Past the scene's free
             visual slots the rest are left out.
+
+        Raises:
+          ValueError: a marker of another shape, with a non-finite position, or a radius
+            that is not positive.
         """
         if self._r is None:
             raise ValueError("this SceneRenderer is closed; open a new one with scene.renderer().")
@@ -179,12 +183,20 @@ class SceneRenderer:
         self._r.update_scene(self.scene.data, camera=self.camera)
         scn = self._r.scene
         for pos, radius, rgba in markers:
+            pos, rgba = np.asarray(pos, np.float64), np.asarray(rgba, np.float64)
+            if pos.shape != (3,) or rgba.shape != (4,) or not np.all(np.isfinite(pos)):
+                raise ValueError(
+                    f"a marker is (position (3,) finite, radius, rgba (4,)); got position "
+                    f"{pos.shape} {pos.tolist()} and rgba {rgba.shape}."
+                )
+            if not radius > 0:
+                raise ValueError(f"a marker's radius must be > 0 (m), got {radius}.")
             if scn.ngeom >= scn.maxgeom:
                 break
             mujoco.mjv_initGeom(
                 scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                np.array([radius, 0.0, 0.0]), np.asarray(pos, np.float64),
-                np.eye(3).ravel(), np.asarray(rgba, np.float32),
+                np.array([radius, 0.0, 0.0]), pos, np.eye(3).ravel(),
+                rgba.astype(np.float32),
             )  # fmt: skip
             scn.ngeom += 1
         return np.array(self._r.render(), dtype=np.uint8)

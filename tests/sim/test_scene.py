@@ -247,6 +247,14 @@ def test_render_and_gif(scene, tmp_path):
         point = forearm(scene)[0]  # on the arm, in view
         marked = r.render(markers=[(point, 0.08, (1.0, 0.0, 0.0, 1.0))])
         again = r.render()
+        for bad, msg in (
+            ((np.zeros(2), 0.1, (1, 0, 0, 1)), "position"),
+            ((np.array([np.nan, 0, 0]), 0.1, (1, 0, 0, 1)), "finite"),
+            ((point, 0.1, (1, 0, 0)), "rgba"),
+            ((point, 0.0, (1, 0, 0, 1)), "radius"),
+        ):
+            with pytest.raises(ValueError, match=msg):
+                r.render(markers=[bad])
     assert a.shape == (120, 160, 3) and a.dtype == np.uint8 and a.std() > 0
     assert np.abs(a.astype(int) - b).sum() > 0  # the frame follows the state
     assert np.abs(marked.astype(int) - b).sum() > 0 and np.array_equal(again, b)
