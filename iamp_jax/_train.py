@@ -85,9 +85,7 @@ def train_command(args) -> int:
     print(_describe(db))
     cfg = PredictorConfig(progress=True)
     if args.quick:
-        cfg = PredictorConfig(
-            spgp_steps=20, max_windows=80, ivm_sigma=5.0, ivm_lam=1e-3, ivm_now_weight=0.0
-        )
+        cfg = PredictorConfig(spgp_steps=20, max_windows=80, intention="knn")
     t0 = time.perf_counter()
     try:
         pred = IntentionPredictor().fit(db, cfg)

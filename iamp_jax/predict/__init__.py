@@ -1,7 +1,7 @@
 """Human intention and motion prediction (paper IV).
 
-Temporal coherence (eq. 1), the import vector machine (eq. 3), the SPGP (eq. 2) and their
-eq. 4 mixture, ``IntentionPredictor``.
+Temporal coherence (eq. 1), the import vector machine (eq. 3) or a calibrated k-NN DTW
+in its place, the SPGP (eq. 2) and their eq. 4 mixture, ``IntentionPredictor``.
 """
 
 from ._baselines import constant_velocity as constant_velocity
@@ -18,6 +18,9 @@ from ._ivm import IVMParams as IVMParams
 from ._ivm import ivm_import_norms as ivm_import_norms
 from ._ivm import ivm_predict_proba as ivm_predict_proba
 from ._ivm import now_vectors as now_vectors
+from ._knn import DTWKNN as DTWKNN
+from ._knn import DTWKNNParams as DTWKNNParams
+from ._knn import knn_predict_proba as knn_predict_proba
 from ._prediction import HumanPrediction as HumanPrediction
 from ._predictor import IntentionPredictor as IntentionPredictor
 from ._predictor import PredictorConfig as PredictorConfig
@@ -34,6 +37,9 @@ __all__ = [
     "ivm_predict_proba",
     "ivm_import_norms",
     "now_vectors",
+    "DTWKNN",
+    "DTWKNNParams",
+    "knn_predict_proba",
     "SPGP",
     "SPGPParams",
     "spgp_predict",

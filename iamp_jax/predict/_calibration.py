@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["hdr_level", "coverage", "LEVELS"]
+__all__ = ["hdr_level", "coverage", "expected_calibration_error", "LEVELS"]
 
 LEVELS = (0.5, 0.9, 0.95, 0.99)
 """Nominal levels that ``evaluate`` reports."""
@@ -92,3 +92,25 @@ def coverage(u, levels=LEVELS) -> dict[float, float]:
     """``{q: fraction of u <= q}``: the empirical coverage of the q HDRs."""
     u = np.asarray(u)
     return {float(q): float(np.mean(u <= q)) if u.size else float("nan") for q in levels}
+
+
+def expected_calibration_error(proba, labels, bins: int = 10) -> float:
+    """Top-label expected calibration error of class probabilities.
+
+    ``ECE = sum_b (n_b / N) |acc_b - conf_b|`` over ``bins`` equal-width bins of the top
+    probability (conf), acc_b being how often the top class is the label in bin b.
+
+    Args:
+      proba: (N, C) class probabilities.
+      labels: (N,) int true classes.
+    """
+    p = np.asarray(proba, np.float64)
+    y = np.asarray(labels)
+    if p.ndim != 2 or y.shape != (len(p),) or len(p) == 0:
+        raise ValueError(f"proba must be (N, C) and labels (N,), got {p.shape} and {y.shape}.")
+    conf, guess = p.max(1), p.argmax(1)
+    b = np.minimum((conf * bins).astype(int), bins - 1)
+    hit = (guess == y).astype(float)
+    n = np.bincount(b, minlength=bins)
+    gap = np.abs(np.bincount(b, hit, bins) - np.bincount(b, conf, bins))
+    return float(gap.sum() / len(p)) if n.sum() else float("nan")

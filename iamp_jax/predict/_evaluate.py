@@ -13,7 +13,7 @@ from .. import metrics
 from ..human import MotionDatabase, feature_groups, fill_demonstration, window_features, windows
 from ..task import next_actions, progress_key, progress_states
 from ._baselines import constant_velocity, hold_still, one_nn_dtw
-from ._calibration import LEVELS, coverage, hdr_level
+from ._calibration import LEVELS, coverage, expected_calibration_error, hdr_level
 from ._series import scaling
 
 __all__ = ["evaluate", "format_evaluation"]
@@ -72,7 +72,8 @@ def evaluate(
     Returns:
       dict with ``windows``, ``mhd_cm`` (mean), ``mhd_cm_median``, ``mhd_cv_cm`` and
       ``mhd_hold_cm`` (the baselines on the same windows), ``mhd_vs_cv`` (ratio of the
-      means), ``action_acc`` (argmax of p(c | F, p) equals the label) and, with
+      means), ``action_acc`` (argmax of p(c | F, p) equals the label), ``action_ece``
+      (its expected calibration error, ``_calibration.expected_calibration_error``) and, with
       ``train``, ``action_acc_1nn_dtw``; ``next_true_p`` (mean probability of the true
       next action), ``next_true_p_gt_0.9`` (fraction above 0.9), latency ``p50_ms`` /
       ``p99_ms`` of ``predict`` (the first, compiling call per progress state excluded),
@@ -155,6 +156,7 @@ def evaluate(
         mhd_hold_cm=100 * float(np.mean(mhd["hold"])),
         mhd_vs_cv=float(np.mean(mhd["model"]) / np.mean(mhd["cv"])),
         action_acc=float(np.mean(acc)),
+        action_ece=expected_calibration_error(W, np.array(labels)),
     )
     if train is not None:
         out["action_acc_1nn_dtw"] = _one_nn_accuracy(
@@ -236,7 +238,8 @@ def format_evaluation(res: dict, n_f: int | None = None, fps: float | None = Non
         f"{res['mhd_cv_cm']:.1f} cm, hold still {res['mhd_hold_cm']:.1f} cm (ratio to constant "
         f"velocity {res['mhd_vs_cv']:.2f})",
         f"current action accuracy: {res['action_acc']:.3f}"
-        + ("" if nn is None else f"; 1-NN DTW {nn:.3f}"),
+        + ("" if nn is None else f"; 1-NN DTW {nn:.3f}")
+        + ("" if "action_ece" not in res else f" (calibration error {res['action_ece']:.3f})"),
     ]
     if cov:
         qs = sorted(cov)

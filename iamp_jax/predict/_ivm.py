@@ -319,12 +319,17 @@ class IVM:
         all.
       progress: show a progress bar while fitting.
       seed: seed of the folds and of the bandwidth heuristic.
+      cv_score: also score fixed hyperparameters (sigma, lam and now_weight all given)
+        on the cross-validation folds, so that ``cv_nll_`` can be compared with another
+        classifier's (``PredictorConfig(intention="auto")``).
 
     Attributes (after fit): ``classes_``, ``import_indices_`` (into the training set),
     ``params_`` (IVMParams), ``objective_`` (H per round), ``sigma_``, ``lam_``,
     ``selection_`` (held-out errors and NLL per (sigma, lam) tried; None when both were
     given),
-    ``selection_seconds_`` and ``fit_seconds_`` (wall time of the search and of the fit).
+    ``selection_seconds_`` and ``fit_seconds_`` (wall time of the search and of the fit),
+    ``cv_nll_`` (the chosen setting's held-out negative log-likelihood per window; None
+    without a search, unless ``cv_score``).
 
     Example:
       >>> import numpy as np
@@ -356,7 +361,9 @@ class IVM:
         now_channels=None,
         progress=False,
         seed=0,
+        cv_score=False,
     ):
+        self.cv_score = bool(cv_score)
         if kernel not in ("gak", "dtw"):
             raise ValueError(f"kernel must be 'gak' or 'dtw', got {kernel!r}.")
         if standardize is True:
@@ -597,12 +604,12 @@ class IVM:
         mults = [self.sigma / base] if self.sigma is not None else list(self.sigma_grid)
         lams = [self.lam] if self.lam is not None else list(self.lam_grid)
         ws = list(self.now_grid)
-        self.selection_ = None
+        self.selection_, self.cv_nll_ = None, None
 
         def result(f, lam, w):
             return float(base * f), float(lam), float(w), float(base_now * f)
 
-        if len(mults) == 1 and len(lams) == 1 and len(ws) == 1:
+        if len(mults) == 1 and len(lams) == 1 and len(ws) == 1 and not self.cv_score:
             return result(mults[0], lams[0], ws[0])
         n = len(Z)
         if val is not None:
@@ -687,6 +694,8 @@ class IVM:
             for k, v in scores.items()
         }
         f, lam, w = best(list(scores))
+        rows = sum(len(fold) for fold, _ in folds)
+        self.cv_nll_ = float(scores[(f, lam, w)][1]) / max(rows, 1)
         return result(f, lam, w)
 
     # ---- prediction -----------------------------------------------------------------

@@ -40,12 +40,15 @@ window with no tracked frame at all raises ValueError.
 Predictive variance (docs/design.md §5.15): ``HumanPrediction.var`` is the variance of where
 the joint will be (the noise-free truth), per channel, not the posterior of the mean:
 
-    var_k = s_k (latent_k + noise + D(age)) + sensing                    (frame k < n_f)
+    var_k = s_k (max(latent_k + noise - N_k, 0) + D(age)) + sensing      (frame k < n_f)
 
 - ``latent_k + noise``: the SPGP predictive variance of the displacement target (eq. 2,
   ``spgp_predict(..., noise=True)``), the learned noise ``noise_var_`` included, times
-  the SPGP's per-channel scale (>= 1) from leave-one-subject-out predictions
+  the SPGP's per-channel scale from leave-one-subject-out predictions
   (``PredictorConfig.spgp_variance``);
+- ``N_k``: the sensing error's part in those targets, which are observed futures, not
+  true ones: the mean-square change of ``observed - truth`` over k frames, measured on
+  the training truth (``_uncertainty._target_noise``; without truth, 2 jitter^2);
 - ``sensing``: per joint and axis, the variance of the current (anchor) pose about the
   truth, since the prediction is a displacement from it. Estimated at ``fit`` from the
   training truth: the spread of ``observed - truth`` about each subject's mean per joint
@@ -87,18 +90,23 @@ from ..task import progress_key, progress_states
 from ._baselines import damped_velocity, fit_gains
 from ._coherence import TemporalCoherence
 from ._ivm import IVM, IVMParams, ivm_import_norms, ivm_predict_proba
+from ._knn import DTWKNN, DTWKNNParams, knn_predict_proba
 from ._prediction import SOURCES, HumanPrediction, _growth
 from ._spgp import SPGP, SPGPParams, check_variance_scale, spgp_predict, spgp_pseudo_sq
-from ._uncertainty import _fit_growth, _fit_scales, _sensing_var
+from ._uncertainty import _fit_growth, _fit_scales, _sensing_var, _target_noise
 
 __all__ = ["PredictorConfig", "HumanPrediction", "IntentionPredictor", "PREDICTOR_FORMAT_VERSION"]
 
-PREDICTOR_FORMAT_VERSION = 5
-"""5: per-channel SPGP variance scales (``PredictorConfig.spgp_variance``);
+PREDICTOR_FORMAT_VERSION = 6
+"""6: the sensing error's part in the SPGP targets (``target_noise``), SPGP variance
+scales without the floor of 1, and the k-NN DTW classifier (``intention``);
+5: per-channel SPGP variance scales (``PredictorConfig.spgp_variance``);
 4: the IVM's current-pose kernel term (import vectors, weight, bandwidth);
 3: window-only features with relative positions, the damped-velocity prior (gains);
 2: SPGP noise variances and the calibration (sensing, growth, scales, catch-all)."""
 _KIND = "iamp_jax.IntentionPredictor"
+INTENTIONS = ("auto", "ivm", "knn")
+"""Values of ``PredictorConfig.intention``."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +124,11 @@ class PredictorConfig:
     the training subjects left out one at a time (``SPGP(variance_scale="group_loo")``;
     recordings stand in when there is one subject); "none": the FITC variance, one
     standardised noise for every channel and lead time."""
+    intention: str = "auto"
+    """The classifier of eq. 3 at each progress state: "ivm" (the paper's import vector
+    machine), "knn" (a calibrated k-NN DTW, ``DTWKNN``) or "auto" (default): both are
+    fitted on the state's windows and the one with the lower held-out negative
+    log-likelihood across subjects serves (``intention_report_``)."""
     ivm_kernel: str = "gak"
     ivm_sigma: float | None = None
     ivm_lam: float | None = None
@@ -157,6 +170,8 @@ class PredictorConfig:
 
     def __post_init__(self):
         check_variance_scale(self.spgp_variance, "spgp_variance")
+        if self.intention not in INTENTIONS:
+            raise ValueError(f"intention must be one of {INTENTIONS}, got {self.intention!r}.")
         if not 0 <= self.unseen_weight < 1:
             raise ValueError(f"unseen_weight must lie in [0, 1), got {self.unseen_weight}.")
         if not 0 < self.calibration_holdout < 1:
@@ -178,6 +193,9 @@ class _Calibration:
     """(J, 3) b of D(t) = a t^b."""
     scale: jax.Array
     """(n_f,) per-lead-time scale s_k of the motion variance (>= 1)."""
+    target_noise: jax.Array
+    """(n_f, J, 3) N_k, the sensing error's part in the SPGPs' observed targets, m^2
+    (``_uncertainty._target_noise``)."""
     catchall_var: jax.Array
     """(n_f, J, 3) variance of a catch-all hypothesis (sensing included), m^2."""
     unseen_weight: jax.Array
@@ -190,7 +208,10 @@ class _Calibration:
 @dataclass(frozen=True)
 class _StateModel:
     ivm: IVMParams | None
-    """Classifier at this progress state (None when only one action occurs)."""
+    """IVM classifier at this progress state (None when only one action occurs, or when
+    the k-NN serves)."""
+    knn: DTWKNNParams | None
+    """k-NN DTW classifier at this progress state (None unless it serves)."""
     class_index: jax.Array
     """(C,) global action index of each IVM class (or the single action)."""
     spgp: SPGPParams
@@ -221,7 +242,10 @@ def _online(
     n_p, J = pos.shape[:2]
     last = jnp.max(jnp.where(valid, jnp.arange(n_p)[:, None], -1), axis=0)  # (J,)
     age = (n_p - 1 - jnp.min(last)).astype(pos.dtype) / fps  # the stalest joint's anchor
-    if model.ivm is None:
+    if model.knn is not None:
+        pc = knn_predict_proba(model.knn, F[None])[0]
+        proba = jnp.zeros(A).at[model.class_index].set(pc)
+    elif model.ivm is None:
         proba = jnp.zeros(A).at[model.class_index[0]].set(1.0)
     else:
         pc = ivm_predict_proba(model.ivm, F[None], import_norms=norms)[0]
@@ -250,7 +274,9 @@ def _online(
     prior = damped_velocity(pos, n_f, fps, cal.gain, vel_frames)  # (n_f, J, 3)
     mean = prior[None] + mean_d.reshape(A, n_f, J, 3)
     aged = _growth(cal.growth_coef, cal.growth_power, age)  # (J, 3) D(anchor age)
-    motion = var_d.reshape(A, n_f, J, 3) + aged
+    # the SPGPs' variance is of the observed future: less its sensing part N_k, it is
+    # of the true future (the sensing variance of the anchor is added below)
+    motion = jnp.maximum(var_d.reshape(A, n_f, J, 3) - cal.target_noise, 0.0) + aged
     var = motion * cal.scale[:, None, None] + cal.sensing_var
     var = jnp.where(seen[:, None, None, None], var, cal.catchall_var[None] + aged)
     nxt = proba @ next_table  # (A,) eq. 1 marginalised over the current action
@@ -343,7 +369,8 @@ class IntentionPredictor:
             ):
                 raise ValueError("all demonstrations must share the same object layout.")
         t_start = time.perf_counter()
-        times = dict(windows_s=0.0, ivm_s=0.0, ivm_selection_s=0.0, spgp_s=0.0)
+        times = dict(windows_s=0.0, ivm_s=0.0, ivm_selection_s=0.0, knn_s=0.0, spgp_s=0.0)
+        report = {}
         W = windows(db, db.skeleton, fc)
         times["windows_s"] = time.perf_counter() - t_start
         fps = float(db[0].fps)
@@ -380,28 +407,40 @@ class IntentionPredictor:
         for key in bar:
             idx = np.flatnonzero(key_arr == hash(key))
             classes = np.unique(cur[idx])
-            ivm = None
+            ivm = knn = None
             if len(classes) > 1:
                 sel = _balanced(idx, cur[idx], cfg.max_windows, rng)
-                clf = IVM(
-                    kernel=cfg.ivm_kernel,
-                    sigma=cfg.ivm_sigma,
-                    lam=cfg.ivm_lam,
-                    max_import=cfg.ivm_max_import,
-                    standardize=groups,
-                    cv_folds=cfg.ivm_cv_folds,
-                    now_weight=now_weight,
-                    now_channels=now_channels,
-                    seed=cfg.seed,
-                ).fit(
-                    W.F_prev[sel],
-                    cur[sel],
-                    groups=subject[sel],
-                    class_prior=np.bincount(cur[idx], minlength=A)[classes],
-                )
-                ivm, classes = clf.params_, clf.classes_
-                times["ivm_s"] += clf.fit_seconds_
-                times["ivm_selection_s"] += clf.selection_seconds_
+                prior = np.bincount(cur[idx], minlength=A)[classes]
+                choice = dict(ivm_nll=None, knn_nll=None)
+                if cfg.intention in ("ivm", "auto"):
+                    clf = IVM(
+                        kernel=cfg.ivm_kernel,
+                        sigma=cfg.ivm_sigma,
+                        lam=cfg.ivm_lam,
+                        max_import=cfg.ivm_max_import,
+                        standardize=groups,
+                        cv_folds=cfg.ivm_cv_folds,
+                        now_weight=now_weight,
+                        now_channels=now_channels,
+                        seed=cfg.seed,
+                        cv_score=cfg.intention == "auto",
+                    ).fit(W.F_prev[sel], cur[sel], groups=subject[sel], class_prior=prior)
+                    ivm, classes = clf.params_, clf.classes_
+                    times["ivm_s"] += clf.fit_seconds_
+                    times["ivm_selection_s"] += clf.selection_seconds_
+                    choice["ivm_nll"] = clf.cv_nll_
+                if cfg.intention in ("knn", "auto"):
+                    t0 = time.perf_counter()
+                    nn = DTWKNN(standardize=groups).fit(
+                        W.F_prev[sel], cur[sel], groups=subject[sel], class_prior=prior
+                    )
+                    times["knn_s"] += time.perf_counter() - t0
+                    choice.update(knn_nll=nn.cv_nll_, knn_accuracy=nn.cv_accuracy_)
+                    ivm_nll = choice["ivm_nll"]
+                    if cfg.intention == "knn" or ivm_nll is None or nn.cv_nll_ < ivm_nll:
+                        ivm, knn, classes = None, nn.params_, nn.classes_
+                choice["served"] = "knn" if knn is not None else "ivm"
+                report[key] = choice
             spgps, has = [], np.zeros(A, bool)
             template = None
             for c in range(A):
@@ -428,6 +467,7 @@ class IntentionPredictor:
             spgps = [p if p is not None else template for p in spgps]
             models[key] = _StateModel(
                 ivm=ivm,
+                knn=knn,
                 class_index=jnp.asarray(classes, jnp.int32),
                 spgp=_pad_stack(spgps),
                 has_spgp=jnp.asarray(has),
@@ -436,6 +476,7 @@ class IntentionPredictor:
             nt = np.stack([self.coherence_.predict(np.asarray(key), c).proba for c in range(A)])
             tables[key] = jnp.asarray(nt, jnp.float32)
         self.models_, self.next_tables_ = models, tables
+        self.intention_report_ = report
         self.config_, self.skeleton_, self.action_names_ = cfg, db.skeleton, db.action_names
         self.fps_ = fps
         self.objects_ = None if objects is None else jnp.asarray(objects, jnp.float32)
@@ -450,6 +491,7 @@ class IntentionPredictor:
             growth_coef=f32(coef),
             growth_power=f32(power),
             scale=jnp.ones(fc.n_f, jnp.float32),
+            target_noise=f32(_target_noise(db, cfg)),
             catchall_var=f32(catchall),
             unseen_weight=f32(cfg.unseen_weight),
             gain=f32(gain),
@@ -613,6 +655,8 @@ class IntentionPredictor:
                     ivm_kernel=None if m.ivm is None else m.ivm.kernel,
                     ivm_shift=m.ivm is not None and m.ivm.logit_shift is not None,
                     ivm_now_frames=None if m.ivm is None else m.ivm.now_frames,
+                    has_knn=m.knn is not None,
+                    knn_k=None if m.knn is None else m.knn.k,
                     spgp_kernel=m.spgp.kernel,
                     spgp_var_scale=m.spgp.var_scale is not None,
                 )
@@ -626,6 +670,7 @@ class IntentionPredictor:
             states=states,
             has_objects=self.objects_ is not None,
             calibration_report=self.calibration_report_,
+            intention_report=[dict(key=list(k), **v) for k, v in self.intention_report_.items()],
         )
         if self.objects_ is not None:
             arrays["objects"] = np.asarray(self.objects_)
@@ -663,6 +708,9 @@ class IntentionPredictor:
             }
         )
         self.calibration_report_ = header.get("calibration_report")
+        self.intention_report_ = {
+            tuple(r.pop("key")): r for r in [dict(r) for r in header.get("intention_report", [])]
+        }
         return self
 
 
@@ -691,7 +739,8 @@ def _template(st) -> _StateModel:
     spgp = SPGPParams(
         z, z, z, z, z, z, z, z, z, noise_var=z, var_scale=scale, kernel=st["spgp_kernel"]
     )
-    return _StateModel(ivm, z, spgp, z, z)
+    knn = DTWKNNParams(z, z, z, z, z, z, z, k=st["knn_k"]) if st.get("has_knn") else None
+    return _StateModel(ivm, knn, z, spgp, z, z)
 
 
 # ---- the variance model (fit-time helpers) --------------------------------------------

@@ -24,7 +24,7 @@ The outputs share one noise variance in standardised units, but channels differ 
 predictable they are (a displacement 1 frame ahead against one 30 frames ahead). With
 ``variance_scale="group_loo"`` each channel p gets a scale
 
-    kappa_p = max(1, mean_i (y_ip - m_ip)^2 / v_i),
+    kappa_p = max(KAPPA_MIN, mean_i (y_ip - m_ip)^2 / v_i),
 
 from leave-one-group-out predictions with the fitted hyperparameters and pseudo-inputs:
 ``m_B`` and ``v_B`` are the moments of the rows of group B given all other rows under the
@@ -33,8 +33,11 @@ FITC prior ``C = Q_ff + diag(nu)``, in closed form ``y_B - m_B = (C^-1)_BB^-1 (C
 in (a subject, a recording; default: each row). kappa multiplies the latent and noise
 variance alike, as a per-channel amplitude of the whole covariance would (the mean is
 unchanged); it is that amplitude's cross-validated estimate (the leave-one-out estimate
-of Sundararajan & Keerthi, 2001, by group). The floor of 1 keeps the fitted variance as
-the narrowest.
+of Sundararajan & Keerthi, 2001, by group). It narrows a channel as well as it widens
+one: each channel shares the one standardised noise, so the FITC variance of a channel 1
+frame ahead is far wider than its errors. (A floor of 1 kept the predicted hand at 1.0 s
+1.8x its error on held-out synthetic subjects; without it, 1.2x.) Leaving out a whole
+group predicts from fewer subjects than the final model has, so kappa errs wide.
 
 Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
 for all channels, or one per group of channels) and may be ragged (a list of series, or
@@ -59,6 +62,9 @@ from .. import kernels
 from ._series import as_padded, resample, scaling
 
 __all__ = ["SPGP", "SPGPParams", "spgp_predict", "spgp_pseudo_sq"]
+
+KAPPA_MIN = 1e-3
+"""The smallest ``group_loo`` variance scale (numerical floor only)."""
 
 VARIANCE_SCALES = ("none", "group_loo")
 """The choices of ``SPGP(variance_scale=)`` (and ``PredictorConfig.spgp_variance``)."""
@@ -174,7 +180,7 @@ def _group_loo_scale(nu, G, Kuf_nu, Ys, W, groups) -> np.ndarray:
     names, index, counts = np.unique(groups, return_inverse=True, return_counts=True)
     if np.all(counts == 1):  # one row at a time: the diagonal of C^-1 is enough
         d = 1.0 / nu - np.sum(G * G, 0)
-        return np.maximum(1.0, np.mean(alpha**2 / d[:, None], 0))
+        return np.maximum(KAPPA_MIN, np.mean(alpha**2 / d[:, None], 0))
     z2 = np.zeros_like(Ys)
     for k in range(len(names)):
         b = np.flatnonzero(index == k)
@@ -182,7 +188,7 @@ def _group_loo_scale(nu, G, Kuf_nu, Ys, W, groups) -> np.ndarray:
         cov = np.linalg.pinv(0.5 * (P_bb + P_bb.T), hermitian=True)  # (C^-1)_BB^-1
         r = cov @ alpha[b]  # y_B - m_B
         z2[b] = r**2 / np.maximum(np.diag(cov), 1e-300)[:, None]
-    return np.maximum(1.0, z2.mean(0))
+    return np.maximum(KAPPA_MIN, z2.mean(0))
 
 
 def _farthest_points(X, M, seed):

@@ -2,7 +2,8 @@
 
 The ``_predictor`` module docstring states the model; this module estimates its parts from
 training demonstrations with truth: the sensing variance of a tracked pose, the growth
-model D(t) = a t^b, and the optional per-lead-time scales from held-out training subjects.
+model D(t) = a t^b, the sensing error's part in the SPGPs' targets, and the optional
+per-lead-time scales from held-out training subjects.
 """
 
 from __future__ import annotations
@@ -51,6 +52,50 @@ def _sensing_var(db: MotionDatabase, cfg: PredictorConfig) -> np.ndarray:
     jitter = np.full(J, jit_body)
     jitter[list(db.skeleton.hands)] = jit_hand
     return np.repeat((cfg.sensing_bias**2 + jitter**2)[:, None], 3, axis=1)
+
+
+def _target_noise(db: MotionDatabase, cfg: PredictorConfig) -> np.ndarray:
+    """(n_f, J, 3) ``N_k = E[(e_{t+k} - e_t)^2]``, the mean-square change of the sensing
+    error ``e = observed - truth`` over k frames, m^2: what the SPGPs' targets hold that the
+    truth's future does not.
+
+    The SPGPs learn the residual of the *observed* future over the prior of the observed
+    window, so their variance is that of ``xi_obs_{t+k} - xi_pred``. The prediction is
+    scored against the truth: ``xi_true_{t+k} = xi_obs_{t+k} - e_{t+k}``. Write the anchor's
+    error ``e_t``; its part in the prediction error is the same under both targets except
+    through ``e_{t+k}``, so (the velocity term's cross terms aside)
+
+        E[(xi_true - pred)^2] = E[(xi_obs - pred)^2] - E[(e_{t+k} - e_t)^2] + E[e_t^2],
+
+    the SPGP variance less ``N_k`` plus the sensing variance. Adding the sensing variance
+    alone, as the model did before, counted the white part of the sensor's error 3 times
+    instead of once (2 jitter^2 too many: on the synthetic hands, 2.4 cm^2 at the first
+    lead time, where the whole error is 1.8 cm^2). A per-subject bias cancels in N_k, as
+    it does in the targets.
+
+    With truth, N_k is measured over every pair of tracked frames k apart, per joint and
+    axis. Without truth, the jitter of docs/design.md §6 is taken as white: N_k = 2
+    jitter^2 at every k.
+    """
+    n_f = cfg.features.n_f
+    J = db.skeleton.n_joints
+    if all(d.truth is not None for d in db):
+        total, count = np.zeros((n_f, J, 3)), np.zeros((n_f, J, 1))
+        for d in db:
+            e = np.asarray(d.positions, np.float64) - d.truth
+            v = np.asarray(d.valid, bool)
+            for k in range(1, n_f + 1):
+                if len(e) <= k:
+                    break
+                both = (v[k:] & v[:-k])[..., None]
+                total[k - 1] += np.sum(np.where(both, (e[k:] - e[:-k]) ** 2, 0.0), 0)
+                count[k - 1] += both.sum(0)
+        if np.all(count > 0):
+            return total / count
+    jit_body, jit_hand = cfg.sensing_jitter
+    jitter = np.full(J, jit_body)
+    jitter[list(db.skeleton.hands)] = jit_hand
+    return np.broadcast_to(2 * jitter[None, :, None] ** 2, (n_f, J, 3)).copy()
 
 
 def _fit_growth(db: MotionDatabase, cfg: PredictorConfig, sensing) -> tuple[np.ndarray, ...]:

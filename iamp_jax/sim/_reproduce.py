@@ -127,8 +127,13 @@ class ReproduceConfig:
     def quick(cls, **overrides) -> ReproduceConfig:
         """One seed, a small predictor and short episodes (about a minute a row).
 
-        The predictor's IVMs take fixed hyperparameters (sigma 5, lam 1e-3, the series
-        kernel alone), so no hyperparameter search runs."""
+        The predictor's intention is the calibrated k-NN DTW (``intention="knn"``), so no
+        IVM hyperparameter search runs. (The IVM with fixed hyperparameters, sigma 5, which
+        this used before, predicted nearly flat probabilities for held-out subjects: its
+        bandwidth was a fifth of the heuristic's. On held-out synthetic subjects of 2x2 /
+        2x4 the k-NN reached 0.73 / 0.82 of the current actions, the IVM 0.66 / 0.78 with
+        sigma 5 and 0.68 / 0.79 with its bandwidth searched; 1-NN DTW over every training
+        window 0.75 / 0.81.)"""
         base = dict(
             seeds=1,
             train_subjects=3,
@@ -136,9 +141,7 @@ class ReproduceConfig:
             predictor=PredictorConfig(
                 spgp_steps=20,
                 max_windows=80,
-                ivm_sigma=5.0,
-                ivm_lam=1e-3,
-                ivm_now_weight=0.0,
+                intention="knn",
                 progress=False,
             ),
             q_episodes=200,

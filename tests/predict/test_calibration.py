@@ -135,11 +135,15 @@ def test_unseen_action_gets_the_catch_all(fitted):
     )  # the catch-all follows the prior; fmt: skip
 
 
-def test_variance_at_least_latent_plus_noise(fitted):
+def test_variance_is_the_spgps_less_the_target_noise_plus_sensing(fitted):
+    """var = max(latent + noise - N_k, 0) + sensing (tracked anchor, scales 1): the SPGPs'
+    variance of the observed future, less the sensing error's part in it, plus the
+    anchor's sensing variance."""
     pred, test = fitted
     d, pos, valid = _window(test)
     key = (0, 0, 0, 0)
     out = pred.predict(pos, list(key), valid=valid)
+    assert float(out.anchor_age) == 0.0
     m = pred.models_[key]
     from iamp_jax.human import fill_invalid, frame_features
 
@@ -154,8 +158,40 @@ def test_variance_at_least_latent_plus_noise(fitted):
     assert np.all(tot > lat)
     var = np.asarray(out.var)[a].reshape(-1)
     sens = np.tile(np.asarray(pred.calibration_.sensing_var).reshape(-1), CFG.features.n_f)
-    assert np.all(var >= tot * (1 - 1e-5))
-    assert np.all(var >= (tot + sens) * (1 - 1e-6))  # float32: a few ulp, not an absolute 1e-9
+    noise = np.asarray(pred.calibration_.target_noise).reshape(-1)
+    assert noise.shape == var.shape and np.all(noise > 0)
+    np.testing.assert_allclose(var, np.maximum(tot - noise, 0) + sens, rtol=2e-5, atol=1e-9)
+    assert np.all(var >= sens * (1 - 1e-6))
+
+
+def test_target_noise_is_the_sensing_errors_change_over_the_lead():
+    """Oracle: white jitter of sd j on top of a per-subject bias gives N_k = 2 j^2 at every
+    lead k (the bias cancels); an error that drifts linearly at rate r adds (r k)^2."""
+    from iamp_jax.human import Demonstration, MotionDatabase
+    from iamp_jax.predict._uncertainty import _target_noise
+
+    rng = np.random.default_rng(0)
+    T, J, j, r = 4000, KINECT_UPPER_10.n_joints, 0.01, 0.002
+    truth = np.cumsum(rng.normal(0, 0.01, (T, J, 3)), 0)
+    demos = []
+    for s, drift in enumerate((0.0, r)):
+        bias = rng.normal(0, 0.05, (1, J, 3))
+        ramp = drift * np.arange(T)[:, None, None]
+        obs = truth + bias + ramp + rng.normal(0, j, (T, J, 3))
+        demos.append(Demonstration(obs, np.zeros(T, int), fps=15.0, truth=truth, subject=f"s{s}"))
+    n_f = CFG.features.n_f
+    for d, extra in zip(demos, (0.0, r)):
+        N = _target_noise(MotionDatabase((d,), KINECT_UPPER_10, ("a",)), CFG)
+        k = np.arange(1, n_f + 1)[:, None, None]
+        expect = 2 * j**2 + (extra * k) ** 2
+        assert N.shape == (n_f, J, 3)
+        np.testing.assert_allclose(N.mean((1, 2)), expect[:, 0, 0], rtol=0.05)
+    # without truth: 2 jitter^2 of the configured body and hand jitter
+    plain = MotionDatabase((dataclasses.replace(demos[0], truth=None),), KINECT_UPPER_10, ("a",))
+    N = _target_noise(plain, CFG)
+    body, hand = CFG.sensing_jitter
+    np.testing.assert_allclose(N[:, 0], 2 * body**2)
+    np.testing.assert_allclose(N[:, list(KINECT_UPPER_10.hands)], 2 * hand**2)
 
 
 def test_growth_past_horizon_is_monotone(fitted):
@@ -257,12 +293,13 @@ def test_config_validation():
         PredictorConfig(spgp_variance="loo")
 
 
-def test_spgp_variance_scales_widen_only_the_motion_part(fitted):
-    """The SPGP channel scales (left-out training subjects) are >= 1 and multiply only
-    the SPGP variance; "none" gives the FITC variance and the same mean."""
+def test_spgp_variance_scales_move_the_variance_towards_nominal(fitted):
+    """The SPGP channel scales (left-out training subjects) are positive, change only the
+    variance, and bring the held-out hands' 90 % coverage closer to nominal than the FITC
+    variance does ("none")."""
     pred, test = fitted
     spgp = next(iter(pred.models_.values())).spgp
-    assert spgp.var_scale is not None and np.all(np.asarray(spgp.var_scale) >= 1.0)
+    assert spgp.var_scale is not None and np.all(np.asarray(spgp.var_scale) > 0)
     db = synthetic.table_task(seed=1, order="0->1->2->3", n_subjects=10, demos_per_subject=1)
     train, _ = db.split_by_subject([f"s{k:02d}" for k in range(3, 10)])  # as in ``fitted``
     plain = IntentionPredictor().fit(train, dataclasses.replace(CFG, spgp_variance="none"))
@@ -271,4 +308,8 @@ def test_spgp_variance_scales_widen_only_the_motion_part(fitted):
     a = pred.predict(pos, [0, 0, 0, 0], valid=valid)
     b = plain.predict(pos, [0, 0, 0, 0], valid=valid)
     np.testing.assert_allclose(np.asarray(a.mean), np.asarray(b.mean), atol=1e-5)
-    assert np.all(np.asarray(a.var) >= np.asarray(b.var) * (1 - 1e-5))
+    assert not np.allclose(np.asarray(a.var), np.asarray(b.var))
+    off = [abs(evaluate(p, test, step=4, n_samples=300)["calibration_hands"][0.9] - 0.9)
+           for p in (pred, plain)]  # fmt: skip
+    print("90 % coverage off nominal, group_loo vs none", off)
+    assert off[0] < off[1], off

@@ -8,6 +8,7 @@ import pytest
 
 from iamp_jax import kernels
 from iamp_jax.predict import SPGP, spgp_predict
+from iamp_jax.predict._spgp import KAPPA_MIN
 
 
 @pytest.fixture(scope="module")
@@ -134,13 +135,13 @@ def test_group_loo_scale_equals_dense_conditioning(x64):
         mean = C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], Ys[r])
         cov = C[np.ix_(b, b)] - C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], C[np.ix_(r, b)])
         z2[b] = (Ys[b] - mean) ** 2 / np.diag(cov)[:, None]
-    np.testing.assert_allclose(m.var_scale_, np.maximum(1.0, z2.mean(0)), rtol=1e-4)
-    assert m.var_scale_[0] == 1.0 and m.var_scale_[1] > 1.5  # the noisy channel widens
+    np.testing.assert_allclose(m.var_scale_, np.maximum(KAPPA_MIN, z2.mean(0)), rtol=1e-4)
+    assert m.var_scale_[0] < 1.0 < 1.5 < m.var_scale_[1]  # the quiet narrows, the noisy widens
     # one row at a time (groups=None): the same fit, leave-one-out from the diagonal
     one = SPGP(kernel="se", n_pseudo=16, steps=60, variance_scale="group_loo").fit(X, Y)
     Ci = np.linalg.inv(C)
     loo = (Ci @ Ys) ** 2 / np.diag(Ci)[:, None]  # r_i^2 / v_i, r = (C^-1 y)_i / (C^-1)_ii
-    np.testing.assert_allclose(one.var_scale_, np.maximum(1.0, loo.mean(0)), rtol=1e-4)
+    np.testing.assert_allclose(one.var_scale_, np.maximum(KAPPA_MIN, loo.mean(0)), rtol=1e-4)
 
 
 def test_group_loo_scale_calibrates_the_noisy_channel_on_new_data():
@@ -157,7 +158,8 @@ def test_group_loo_scale_calibrates_the_noisy_channel_on_new_data():
     before, after = inside(m0, v0), inside(m1, v1)
     assert before[1] < 0.9  # one shared noise is too narrow for the noisy channel
     assert 0.93 < after[1] < 0.98, after  # 300 rows estimate the scale to about 10 %
-    assert after[0] == before[0] and after[0] > 0.97  # the floor of 1 keeps the quiet one
+    assert before[0] > 0.985  # ... and too wide for the quiet one
+    assert 0.93 < after[0] < 0.98, after  # which the scale narrows to nominal
 
 
 def test_group_loo_needs_two_groups(sine):
