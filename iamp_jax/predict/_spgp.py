@@ -24,7 +24,7 @@ The outputs share one noise variance in standardised units, but channels differ 
 predictable they are (a displacement 1 frame ahead against one 30 frames ahead). With
 ``variance_scale="group_loo"`` each channel p gets a scale
 
-    kappa_p = max(KAPPA_MIN, mean_i (y_ip - m_ip)^2 / v_i),
+    kappa_p = max(KAPPA_MIN, h mean_i (y_ip - m_ip)^2 / v_i),
 
 from leave-one-group-out predictions with the fitted hyperparameters and pseudo-inputs:
 ``m_B`` and ``v_B`` are the moments of the rows of group B given all other rows under the
@@ -33,11 +33,18 @@ FITC prior ``C = Q_ff + diag(nu)``, in closed form ``y_B - m_B = (C^-1)_BB^-1 (C
 in (a subject, a recording; default: each row). kappa multiplies the latent and noise
 variance alike, as a per-channel amplitude of the whole covariance would (the mean is
 unchanged); it is that amplitude's cross-validated estimate (the leave-one-out estimate
-of Sundararajan & Keerthi, 2001, by group). It narrows a channel as well as it widens
-one: each channel shares the one standardised noise, so the FITC variance of a channel 1
-frame ahead is far wider than its errors. (A floor of 1 kept the predicted hand at 1.0 s
-1.8x its error on held-out synthetic subjects; without it, 1.2x.) Leaving out a whole
-group predicts from fewer subjects than the final model has, so kappa errs wide.
+of Sundararajan & Keerthi, 2001, by group), raised by ``h``, the mean of
+``(y - m)^2 / v`` over the hardest group's rows and all channels, over that mean over all
+rows (h >= 1; h = 1 when every group is one row): the prediction is calibrated for the
+hardest left-out subject rather than the average one, since new people vary about the
+average (on 4 new synthetic subjects of 1x4 the hands' 90 % region at 1.0 s covered 0.82
+at h = 1 and 0.86 with it).
+
+kappa narrows a channel as well as it widens one: every channel shares the one
+standardised noise, so the FITC variance of a channel 1 frame ahead is far wider than its
+errors. (A floor of 1 kept the predicted hand at 1.0 s 1.8x its error on held-out
+synthetic subjects; without it, 1.2x.) Leaving out a whole group predicts from fewer
+subjects than the final model has, so kappa errs wide.
 
 Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
 for all channels, or one per group of channels) and may be ragged (a list of series, or
@@ -188,7 +195,9 @@ def _group_loo_scale(nu, G, Kuf_nu, Ys, W, groups) -> np.ndarray:
         cov = np.linalg.pinv(0.5 * (P_bb + P_bb.T), hermitian=True)  # (C^-1)_BB^-1
         r = cov @ alpha[b]  # y_B - m_B
         z2[b] = r**2 / np.maximum(np.diag(cov), 1e-300)[:, None]
-    return np.maximum(KAPPA_MIN, z2.mean(0))
+    # the pooled shape per channel, at the level of the hardest left-out group
+    hardest = max(z2[index == k].mean() for k in range(len(names))) / max(z2.mean(), 1e-300)
+    return np.maximum(KAPPA_MIN, z2.mean(0) * hardest)
 
 
 def _farthest_points(X, M, seed):

@@ -135,7 +135,9 @@ def test_group_loo_scale_equals_dense_conditioning(x64):
         mean = C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], Ys[r])
         cov = C[np.ix_(b, b)] - C[np.ix_(b, r)] @ np.linalg.solve(C[np.ix_(r, r)], C[np.ix_(r, b)])
         z2[b] = (Ys[b] - mean) ** 2 / np.diag(cov)[:, None]
-    np.testing.assert_allclose(m.var_scale_, np.maximum(KAPPA_MIN, z2.mean(0)), rtol=1e-4)
+    hardest = max(z2[groups == g].mean() for g in range(8)) / z2.mean()
+    assert hardest > 1.0
+    np.testing.assert_allclose(m.var_scale_, z2.mean(0) * hardest, rtol=1e-4)
     assert m.var_scale_[0] < 1.0 < 1.5 < m.var_scale_[1]  # the quiet narrows, the noisy widens
     # one row at a time (groups=None): the same fit, leave-one-out from the diagonal
     one = SPGP(kernel="se", n_pseudo=16, steps=60, variance_scale="group_loo").fit(X, Y)
