@@ -82,17 +82,22 @@ def gunpoint_first_third():
     (Xtr, ytr), (Xte, yte) = _sktime_set("GunPoint")
     n = Xtr.shape[1] // 3
     Xtr, Xte = Xtr[:, :n], Xte[:, :n]
-    rows = []
+    rows, nll = [], {}
+    nn = float(np.mean(one_nn_dtw(Xtr, ytr, Xte) == yte))
     for name, clf in (("ivm", IVM()), ("knn", DTWKNN())):
         t0 = time.perf_counter()
         clf.fit(Xtr, ytr)
         fit_s = time.perf_counter() - t0
         P = clf.predict_proba(Xte)
         yi = np.searchsorted(clf.classes_, yte)
+        nll[name] = clf.cv_nll_
         rows.append(dict(data=f"GunPoint first {n} frames", intention=name,
-                         acc=float(np.mean(np.argmax(P, 1) == yi)),
-                         acc_1nn=float(np.mean(one_nn_dtw(Xtr, ytr, Xte) == yte)),
-                         ece=expected_calibration_error(P, yi), fit_s=fit_s))  # fmt: skip
+                         acc=float(np.mean(np.argmax(P, 1) == yi)), acc_1nn=nn,
+                         ece=expected_calibration_error(P, yi), cv_nll=clf.cv_nll_,
+                         fit_s=fit_s))  # fmt: skip
+    # "auto": the lower held-out NLL on the training series, as the predictor chooses
+    pick = min(nll, key=lambda k: np.inf if nll[k] is None else nll[k])
+    rows.append(dict(rows[["ivm", "knn"].index(pick)], intention=f"auto ({pick})"))
     return rows
 
 

@@ -35,7 +35,8 @@ from pathlib import Path
 from ._version import __version__
 
 _BENCHES = (
-    "dtw", "gak", "collision", "bound", "fk", "plan", "plan_suite", "predict", "safety", "sweep",
+    "dtw", "gak", "collision", "bound", "fk", "plan", "plan_suite", "predict", "intention",
+    "safety", "sweep",
 )  # fmt: skip
 
 

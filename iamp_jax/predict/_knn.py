@@ -98,8 +98,10 @@ class DTWKNN:
 
     Args:
       standardize: as ``IVM(standardize=)``: "global", "channel", "none" or (d,) group ids.
-      k_grid, eps_grid, tau_grid: candidates (tau as multiples of the median gap between
-        the two best class scores of the training windows).
+      k_grid: neighbours per class tried.
+      eps_grid: uniform floors tried.
+      tau_grid: temperatures tried, as multiples of the median gap between the two best
+        class scores of the training windows.
 
     Attributes (after fit): ``classes_``, ``params_``, ``k_``, ``tau_``, ``eps_``,
     ``cv_nll_`` (mean held-out negative log-likelihood per window), ``cv_accuracy_``,
