@@ -192,7 +192,7 @@ def _fit_scales(db: MotionDatabase, cfg: PredictorConfig):
     stays as estimated (pooled over all training subjects). s_k is the smallest scale in
     [1, 64] (bisection on log s, up to 1500 joint cases per lead time, 256 Monte Carlo
     draws) at which the HDR coverage at lead time k reaches every level of
-    ``calibration_levels``. The floor of 1 keeps ``var >= latent + noise + sensing``:
+    ``calibration_levels``. The floor of 1 keeps the variance at or above the model's own:
     the scales only widen a prediction that the held-out subjects show to be too narrow
     (one held-out subject gives few per-subject bias draws, too few to narrow it safely).
     """
