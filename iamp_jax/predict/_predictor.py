@@ -129,6 +129,10 @@ class PredictorConfig:
     machine), "knn" (a calibrated k-NN DTW, ``DTWKNN``) or "auto" (default): both are
     fitted on the state's windows and the one with the lower held-out negative
     log-likelihood across subjects serves (``intention_report_``)."""
+    knn_max_refs: int = 200
+    """Reference windows of a k-NN DTW classifier (class-balanced among the state's
+    ``max_windows``): its online cost is one DTW row per reference, about 1 ms per 200
+    on 2 cores (400 took ``predict`` p50 to 1.7 ms on 544 one-point reaches)."""
     ivm_kernel: str = "gak"
     ivm_sigma: float | None = None
     ivm_lam: float | None = None
@@ -172,6 +176,12 @@ class PredictorConfig:
         check_variance_scale(self.spgp_variance, "spgp_variance")
         if self.intention not in INTENTIONS:
             raise ValueError(f"intention must be one of {INTENTIONS}, got {self.intention!r}.")
+        if (
+            isinstance(self.knn_max_refs, bool)
+            or not isinstance(self.knn_max_refs, int)
+            or (self.knn_max_refs < 2)
+        ):
+            raise ValueError(f"knn_max_refs must be an int >= 2, got {self.knn_max_refs!r}.")
         if not 0 <= self.unseen_weight < 1:
             raise ValueError(f"unseen_weight must lie in [0, 1), got {self.unseen_weight}.")
         if not 0 < self.calibration_holdout < 1:
@@ -431,8 +441,13 @@ class IntentionPredictor:
                     choice["ivm_nll"] = clf.cv_nll_
                 if cfg.intention in ("knn", "auto"):
                     t0 = time.perf_counter()
+                    ref = sel
+                    if len(sel) > cfg.knn_max_refs:
+                        ref = _balanced(
+                            sel, cur[sel], cfg.knn_max_refs, np.random.default_rng(cfg.seed)
+                        )
                     nn = DTWKNN(standardize=groups).fit(
-                        W.F_prev[sel], cur[sel], groups=subject[sel], class_prior=prior
+                        W.F_prev[ref], cur[ref], groups=subject[ref], class_prior=prior
                     )
                     times["knn_s"] += time.perf_counter() - t0
                     choice.update(knn_nll=nn.cv_nll_, knn_accuracy=nn.cv_accuracy_)

@@ -136,3 +136,10 @@ def test_the_predictor_serves_the_chosen_classifier_and_saves_it(task, tmp_path)
     np.testing.assert_allclose(np.asarray(b.action_proba), p, rtol=1e-5, atol=1e-7)
     with pytest.raises(ValueError, match="intention must be one of"):
         PredictorConfig(intention="svm")
+    with pytest.raises(ValueError, match="knn_max_refs must be an int >= 2"):
+        PredictorConfig(knn_max_refs=1)
+    # the references are capped (class-balanced) where a state has more windows
+    few = IntentionPredictor().fit(
+        train, dataclasses.replace(CFG, intention="knn", knn_max_refs=20)
+    )
+    assert all(m.knn.refs.shape[0] <= 20 for m in few.models_.values() if m.knn is not None)
