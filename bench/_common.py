@@ -101,5 +101,14 @@ def main(run, size_flag: str, default: int, help_text: str):
     run(getattr(a, size_flag), out=a.json)
 
 
+def quick_main(run):
+    """Command-line entry of a benchmark with a ``--quick`` size and ``--json FILE``."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="smaller sizes")
+    ap.add_argument("--json", help="where to write the JSON (default bench/results/)")
+    a = ap.parse_args()
+    run(a.quick, a.json)
+
+
 # plain Adam on joint angles, every iteration: the planner's quality reference (issue 7/8)
 PLAIN = dict(covariant=False, learning_rate=0.05, lr_decay=1.0, stop_every=0)

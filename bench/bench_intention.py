@@ -23,11 +23,10 @@ Run: python bench/bench_intention.py [--quick] [--json FILE]
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
-from _common import report
+from _common import quick_main, report
 
 from iamp_jax.human import synthetic
 from iamp_jax.predict import DTWKNN, IVM, IntentionPredictor, PredictorConfig, evaluate
@@ -114,8 +113,4 @@ def run(quick: bool = False, out: str | None = None):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    run(a.quick, a.json)
+    quick_main(run)

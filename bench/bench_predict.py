@@ -25,12 +25,11 @@ Run: python bench/bench_predict.py [--quick] [--json FILE]
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import jax
 import numpy as np
-from _common import report
+from _common import quick_main, report
 
 from iamp_jax.human import (
     Demonstration,
@@ -327,8 +326,4 @@ def run(quick: bool = False, out: str | None = None):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json")
-    a = ap.parse_args()
-    run(a.quick, a.json)
+    quick_main(run)

@@ -111,6 +111,5 @@ def expected_calibration_error(proba, labels, bins: int = 10) -> float:
     conf, guess = p.max(1), p.argmax(1)
     b = np.minimum((conf * bins).astype(int), bins - 1)
     hit = (guess == y).astype(float)
-    n = np.bincount(b, minlength=bins)
     gap = np.abs(np.bincount(b, hit, bins) - np.bincount(b, conf, bins))
-    return float(gap.sum() / len(p)) if n.sum() else float("nan")
+    return float(gap.sum() / len(p))

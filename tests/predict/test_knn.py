@@ -143,3 +143,12 @@ def test_the_predictor_serves_the_chosen_classifier_and_saves_it(task, tmp_path)
         train, dataclasses.replace(CFG, intention="knn", knn_max_refs=20)
     )
     assert all(m.knn.refs.shape[0] <= 20 for m in few.models_.values() if m.knn is not None)
+
+
+def test_expected_calibration_error_by_hand():
+    # bin 0.9: right at 0.9 (gap 0.1); bin 0.6: wrong at 0.6 (gap 0.6): (0.1 + 0.6) / 2
+    P = np.array([[0.9, 0.1], [0.6, 0.4]])
+    assert expected_calibration_error(P, np.array([0, 1])) == pytest.approx(0.35)
+    assert expected_calibration_error(np.array([[1.0, 0.0]] * 3), np.zeros(3, int)) == 0.0
+    with pytest.raises(ValueError, match=r"proba must be \(N, C\)"):
+        expected_calibration_error(np.zeros((0, 2)), np.zeros(0))
