@@ -131,8 +131,7 @@ class PredictorConfig:
     log-likelihood across subjects serves (``intention_report_``)."""
     knn_max_refs: int = 200
     """Reference windows of a k-NN DTW classifier (class-balanced among the state's
-    ``max_windows``): its online cost is one DTW row per reference, about 1 ms per 200
-    on 2 cores (400 took ``predict`` p50 to 1.7 ms on 544 one-point reaches)."""
+    ``max_windows``): its online cost is one DTW row per reference (docs/benchmarks.md)."""
     ivm_kernel: str = "gak"
     ivm_sigma: float | None = None
     ivm_lam: float | None = None

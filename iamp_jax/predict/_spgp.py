@@ -37,14 +37,12 @@ of Sundararajan & Keerthi, 2001, by group), raised by ``h``, the mean of
 ``(y - m)^2 / v`` over the hardest group's rows and all channels, over that mean over all
 rows (h >= 1; h = 1 when every group is one row): the prediction is calibrated for the
 hardest left-out subject rather than the average one, since new people vary about the
-average (on 4 new synthetic subjects of 1x4 the hands' 90 % region at 1.0 s covered 0.82
-at h = 1 and 0.86 with it).
+average (docs/benchmarks.md has the coverage with and without it).
 
 kappa narrows a channel as well as it widens one: every channel shares the one
 standardised noise, so the FITC variance of a channel 1 frame ahead is far wider than its
-errors. (A floor of 1 kept the predicted hand at 1.0 s 1.8x its error on held-out
-synthetic subjects; without it, 1.2x.) Leaving out a whole group predicts from fewer
-subjects than the final model has, so kappa errs wide.
+errors. Leaving out a whole group predicts from fewer subjects than the final model has,
+so kappa errs wide.
 
 Inputs are scaled by ``standardize`` (``_series.scaling``: "global" by default, one scale
 for all channels, or one per group of channels) and may be ragged (a list of series, or

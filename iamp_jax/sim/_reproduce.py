@@ -128,12 +128,7 @@ class ReproduceConfig:
         """One seed, a small predictor and short episodes (about a minute a row).
 
         The predictor's intention is the calibrated k-NN DTW (``intention="knn"``), so no
-        IVM hyperparameter search runs. (The IVM with fixed hyperparameters, sigma 5, which
-        this used before, predicted nearly flat probabilities for held-out subjects: its
-        bandwidth was a fifth of the heuristic's. On held-out synthetic subjects of 2x2 /
-        2x4 the k-NN reached 0.73 / 0.82 of the current actions, the IVM 0.66 / 0.78 with
-        sigma 5 and 0.68 / 0.79 with its bandwidth searched; 1-NN DTW over every training
-        window 0.75 / 0.81.)"""
+        IVM hyperparameter search runs (docs/benchmarks.md compares the two)."""
         base = dict(
             seeds=1,
             train_subjects=3,
