@@ -5,8 +5,11 @@ the origin and the person sits at +x facing -x. The paper's simulated benchmark 
 the robot delivers objects "from one position that is far away from the human to target
 position closer to the human"; the targets are the arrangement's positions (Fig. 4),
 where the person takes them from. Pickups are two rows beside the robot, left of the
-robot for grid columns 0-1 and right for columns 2-3, so that every delivery crosses the
-space in front of the person.
+robot for grid columns 0-1 and right for columns 2-3, so that every delivery comes in
+across the space where the person carries what they took to their bin
+(``human.synthetic.TableTaskConfig.bins``). They lie close enough (``PICKUP_X``,
+``PICKUP_Y``) for a fetch to take about 4.5 s, so the robot's next delivery arrives
+while the person still carries the last one (docs/closed-loop.md, "The scene").
 
 Robots:
 - ``"iiwa14"``: the KUKA LBR iiwa 14 on the table top at the origin (the paper's Table I);
@@ -42,8 +45,12 @@ edge, cannot point its gripper straight down over the targets (its wrist would h
 be 0.93 m out, past the 0.79 m it reaches), so its picks and places fix the position
 only (the tool then points forward and some 55 degrees down)."""
 
-_PICKUP_Y = (-0.52, -0.42, 0.42, 0.52)
-_PICKUP_X = (0.17, 0.05)
+PICKUP_Y = (-0.32, -0.26, 0.26, 0.32)
+"""m: the pickups' y for grid columns 0-3 (left of the robot for columns 0-1)."""
+PICKUP_X = (0.32, 0.26)
+"""m: the pickups' x for grid rows 0-1. Pickups further out (x 0.05-0.17, y +-0.42-0.52)
+turned the base 1.0-1.3 rad per move, and the next delivery came after the person had
+carried the last one away (docs/closed-loop.md, "The scene")."""
 
 
 @dataclass(frozen=True)
@@ -216,7 +223,7 @@ def workspace(
     pickups = []
     for i in task.ids:
         row, col = divmod(i, 4)
-        pickups.append([_PICKUP_X[row], _PICKUP_Y[col], 0.0])
+        pickups.append([PICKUP_X[row], PICKUP_Y[col], 0.0])
     pickups = np.asarray(pickups)
     ups = {"pick": np.array([0.0, 0.0, approach]), "place": np.array([0.0, 0.0, place_height])}
     home = _ik(arm, robot, np.asarray(home_pos)[None], seed_q)
