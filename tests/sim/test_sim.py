@@ -415,7 +415,7 @@ def test_closed_loop_with_position_control(trained):
     )
     m = ep.metrics
     assert m.compiles == 0 and m.contacts == 0 and m.plan_steps > 3
-    # the actuators lag behind the 1.5-2.5 s moves between pickups and targets (0.10 rad
+    # the actuators lag behind the 1.2-2.8 s moves between pickups and targets (0.10 rad
     # measured on this episode)
     assert 1e-4 < m.tracking_error_rad < 0.15
     assert np.isfinite(m.smoothness)
