@@ -111,13 +111,13 @@ def _plots(out: Path, episodes: dict, delta: float, physics_dt: float) -> list[s
 
     ep_pred, ep_nopred = episodes["pred"], episodes["nopred"]
     written = []
-    recs = [s for s in ep_pred.steps if s.get("hand_plot") is not None]
+    recs = [s.hand_plot for s in ep_pred.steps if s.hand_plot is not None]
     if recs:
         fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
-        t = np.array([r["hand_plot"]["t"] for r in recs])
-        mean = np.array([r["hand_plot"]["mean"] for r in recs])
-        sd = np.array([r["hand_plot"]["sd"] for r in recs])
-        truth = np.array([r["hand_plot"]["truth"] for r in recs])
+        t = np.array([r.t for r in recs])
+        mean = np.array([r.mean for r in recs])
+        sd = np.array([r.sd for r in recs])
+        truth = np.array([r.truth for r in recs])
         for i, ax in enumerate(axes):
             ax.fill_between(t, mean[:, i] - 2 * sd[:, i], mean[:, i] + 2 * sd[:, i], alpha=0.3,
                             label="predicted +- 2 sd")  # fmt: skip
@@ -133,7 +133,7 @@ def _plots(out: Path, episodes: dict, delta: float, physics_dt: float) -> list[s
         written.append("prediction.png")
     fig, ax = plt.subplots(figsize=(7, 3))
     for ep, name in ((ep_pred, "with prediction"), (ep_nopred, "current pose only")):
-        pts = [(s["t"], s["bound"]) for s in ep.steps if s.get("bound") is not None]
+        pts = [(s.t, s.bound) for s in ep.steps if s.bound is not None]
         if pts:
             a = np.array(pts)
             ax.semilogy(a[:, 0], np.maximum(a[:, 1], 1e-12), ".", label=name)
@@ -165,18 +165,18 @@ def _markers(ep, tau: float) -> list:
     action hypothesis (weight >= 0.05) half-way and at the end of the horizon (translucent
     orange, radius 2 sd, opacity with the weight), unless the person was waiting, and the
     robot's committed flange path over the next second (green)."""
-    steps = [s for s in ep.steps if s["t"] <= tau + 1e-9]
+    steps = [s for s in ep.steps if s.t <= tau + 1e-9]
     marks = []
-    rec = next((s["hand"] for s in reversed(steps) if s.get("hand") is not None), None)
-    if rec is not None and "hands_mean" in rec and not rec.get("waiting"):
-        n_f = rec["hands_mean"].shape[1]
-        for a in np.flatnonzero(rec["proba"] >= 0.05):
+    rec = next((s.hand for s in reversed(steps) if s.hand is not None), None)
+    if rec is not None and not rec.waiting:
+        n_f = rec.hands_mean.shape[1]
+        for a in np.flatnonzero(rec.proba >= 0.05):
             for j in (n_f // 2 - 1, n_f - 1):
                 for h in range(2):
-                    r = float(np.clip(2 * np.max(rec["hands_sd"][a, j, h]), 0.02, 0.2))
-                    alpha = 0.1 + 0.3 * float(rec["proba"][a])
-                    marks.append((rec["hands_mean"][a, j, h], r, (1.0, 0.45, 0.1, alpha)))
-    path = next((s["track_flange"] for s in reversed(steps) if "track_flange" in s), None)
+                    r = float(np.clip(2 * np.max(rec.hands_sd[a, j, h]), 0.02, 0.2))
+                    alpha = 0.1 + 0.3 * float(rec.proba[a])
+                    marks.append((rec.hands_mean[a, j, h], r, (1.0, 0.45, 0.1, alpha)))
+    path = next((s.track_flange for s in reversed(steps) if s.track_flange is not None), None)
     if path is not None:
         marks += [(p, 0.015, (0.1, 0.8, 0.2, 0.9)) for p in path]
     return marks

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from iamp_jax import _demo
-from iamp_jax.sim import Episode
+from iamp_jax.sim import Episode, HandRecord, StepRecord
 
 
 def _episode(**kw):
@@ -27,14 +29,18 @@ def test_contacts_and_near_misses_are_runs_of_physics_steps():
 
 def test_the_gif_draws_the_likely_hypotheses_and_the_committed_track():
     n_f = 30
-    rec = dict(
+    pose = np.zeros((n_f, 10, 3))
+    rec = HandRecord(
+        k=0, mean=pose, sd=pose, cv=pose, hold=pose[0],
         proba=np.array([0.9, 0.02]),  # the second hypothesis is too unlikely to draw
         hands_mean=np.zeros((2, n_f, 2, 3)),
         hands_sd=np.full((2, n_f, 2, 3), 0.04),
-        waiting=False,
-    )
+    )  # fmt: skip
     path = np.ones((10, 3))
-    steps = [dict(t=0.0, hand=rec, track_flange=path), dict(t=0.5, track_flange=2 * path)]
+    steps = [
+        StepRecord(t=0.0, what="pick", hand=rec, track_flange=path),
+        StepRecord(t=0.5, what="pick", track_flange=2 * path),
+    ]
     ep = _episode(steps=steps)
     early = _demo._markers(ep, 0.2)
     hands = [m for m in early if m[1] > 0.015]
@@ -43,5 +49,6 @@ def test_the_gif_draws_the_likely_hypotheses_and_the_committed_track():
     assert len(early) - len(hands) == 10 and np.allclose(early[-1][0], 1.0)
     late = _demo._markers(ep, 0.6)  # the newer track, the latest prediction
     assert np.allclose(late[-1][0], 2.0) and len(late) == 14
-    rec["waiting"] = True  # a waiting person is drawn by the scene alone
+    steps[0] = dataclasses.replace(steps[0], hand=dataclasses.replace(rec, waiting=True))
+    ep = _episode(steps=steps)  # a waiting person is drawn by the scene alone
     assert len(_demo._markers(ep, 0.2)) == 10

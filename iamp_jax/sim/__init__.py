@@ -15,6 +15,13 @@ from ._metrics import PairedRatio as PairedRatio
 from ._person import BEHAVIOURS as BEHAVIOURS
 from ._person import KinectSensor as KinectSensor
 from ._person import SimulatedPerson as SimulatedPerson
+from ._records import Check as Check
+from ._records import Failure as Failure
+from ._records import HandPlot as HandPlot
+from ._records import HandRecord as HandRecord
+from ._records import HandScore as HandScore
+from ._records import PlanOutcome as PlanOutcome
+from ._records import StepRecord as StepRecord
 from ._render import OffscreenUnavailable as OffscreenUnavailable
 from ._render import SceneRenderer as SceneRenderer
 from ._render import check_offscreen as check_offscreen
@@ -63,6 +70,13 @@ __all__: list[str] = [
     "Dwell",
     "Phase",
     "MoveQuery",
+    "StepRecord",
+    "PlanOutcome",
+    "Check",
+    "Failure",
+    "HandRecord",
+    "HandScore",
+    "HandPlot",
     "EpisodeMetrics",
     "PairedRatio",
     "TOP_FRACTION",

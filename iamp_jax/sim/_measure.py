@@ -4,7 +4,7 @@ ground truth of ``_stages.execute``."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -13,6 +13,7 @@ from .. import metrics
 from ..human import KINECT_UPPER_10
 from ._metrics import TOP_FRACTION, EpisodeMetrics
 from ._obstacle import score_frames, score_hand
+from ._records import HandPlot, HandScore, StepRecord
 
 if TYPE_CHECKING:
     from ._phases import LoopContext, LoopState
@@ -30,13 +31,10 @@ class Episode:
     """(N,) executed-trajectory sample times at ``smooth_dt``."""
     q: np.ndarray
     """(N, dof) executed joint angles."""
-    steps: list = field(default_factory=list)
-    """Per replanning step: time, status, bound, planning and prediction ms, hand
-    prediction (mean and sd of the moving hand over the horizon) and the truth, and its
-    MHD (``hand_score``, None where no hand moves); for a
-    step that planned, ``braking`` (no plan was ok), ``escape`` (braking broke the bound
-    too, so the least risky plan ran instead), ``kept`` (the committed motion or the
-    straight line still passed) and ``duration`` (the planned move's remaining time, s)."""
+    steps: list[StepRecord] = field(default_factory=list)
+    """Per step, its ``StepRecord``: the phase, the re-checks, the plan's outcome
+    (``PlanOutcome``: status, bound, braking, escapes, ...), the prediction's hand
+    record and its score against the truth (``hand_score``, None where no hand moves)."""
     fetches: list = field(default_factory=list)
     """Per robot fetch: progress state before, object id, delay, progress state after."""
     deliveries: list = field(default_factory=list)
@@ -49,9 +47,9 @@ class Episode:
     """(M,) robot-human distance at each physics step."""
     human: np.ndarray | None = None
     """(N, J, 3) the person's true pose at ``times``."""
-    hand_frames: list = field(default_factory=list)
-    """The moving hand scored at every second sensed frame (``_obstacle.score_frames``:
-    ``k``, ``joint``, ``mhd``, ``mhd_cv``, ``mhd_hold``, m), behind ``mhd_frames_cm``."""
+    hand_frames: list[HandScore] = field(default_factory=list)
+    """The moving hand scored at every second sensed frame (``_obstacle.score_frames``),
+    behind ``mhd_frames_cm``."""
 
 
 @dataclass
@@ -118,24 +116,15 @@ def _measure(ctx: LoopContext, state: LoopState, wall: float, n_compiles: int) -
     n_events = int(np.sum(np.diff(contact_t) > 1.5 * cfg.physics_dt) + 1) if contact_t.size else 0
     contact_steps = len({int(x // cfg.step_s) for x in contact_t})
     hand_j = KINECT_UPPER_10.joints.index("hand_right")
-    for s in steps:
-        rec = s.get("hand")
-        if rec is not None and rec["k"] + n_f < person.n_frames:
-            s["hand_plot"] = dict(
-                t=(rec["k"] + n_f) / fps, mean=rec["mean"][-1, hand_j], sd=rec["sd"][-1, hand_j],
-                truth=person.frame_pose(rec["k"] + n_f)[hand_j],
-            )  # fmt: skip
-    for s in steps:
-        if s.get("hand") is not None:
-            s["hand_score"] = score_hand(person, s["hand"], n_f)
-    hands = [s["hand_score"] for s in steps if s.get("hand_score") is not None]
+    steps = [_scored(s, person, n_f, fps, hand_j) for s in steps]
+    hands = [s.hand_score for s in steps if s.hand_score is not None]
 
     def mhd(key, scores=hands):
-        vals = [h[key] for h in scores if h.get(key) is not None]
+        vals = [getattr(h, key) for h in scores]
         return 100 * float(np.mean(vals)) if vals else float("nan")
 
     def rms(key, scores):
-        vals = [h[key] for h in scores if h.get(key) is not None]
+        vals = [getattr(h, key) for h in scores]
         return 100 * float(np.sqrt(np.mean(np.square(vals)))) if vals else float("nan")
 
     pct = lambda x, q: float(np.percentile(x, q)) if len(x) else float("nan")  # noqa: E731
@@ -194,14 +183,29 @@ def _measure(ctx: LoopContext, state: LoopState, wall: float, n_compiles: int) -
     )  # fmt: skip
 
 
-def _frames(ctx: LoopContext, state: LoopState) -> list:
+def _scored(step: StepRecord, person, n_f: int, fps: float, hand_j: int) -> StepRecord:
+    """``step`` with its hand record scored against the truth (``score_hand``) and, where
+    its horizon falls within the episode, the right hand there (``HandPlot``)."""
+    rec = step.hand
+    if rec is None:
+        return step
+    plot = None
+    if rec.k + n_f < person.n_frames:
+        plot = HandPlot(
+            t=(rec.k + n_f) / fps, mean=rec.mean[-1, hand_j], sd=rec.sd[-1, hand_j],
+            truth=person.frame_pose(rec.k + n_f)[hand_j],
+        )  # fmt: skip
+    return replace(step, hand_score=score_hand(person, rec, n_f), hand_plot=plot)
+
+
+def _frames(ctx: LoopContext, state: LoopState) -> list[HandScore]:
     """``score_frames`` of the episode: each prediction window scored with the objects the
     latest prediction at or before its frame was given (none: no prediction was made)."""
-    recs = [s["hand"] for s in state.steps if s.get("hand") is not None]
-    rec_k = np.array([r["k"] for r in recs], np.int64)
+    recs = [s.hand for s in state.steps if s.hand is not None]
+    rec_k = np.array([r.k for r in recs], np.int64)
 
     def objects_at(k):  # the objects the latest prediction at or before frame k was given
-        return recs[max(int(np.searchsorted(rec_k, k, side="right")) - 1, 0)]["objects"]
+        return recs[max(int(np.searchsorted(rec_k, k, side="right")) - 1, 0)].objects
 
     if not recs:
         return []

@@ -16,6 +16,7 @@ import numpy as np
 from .. import metrics, planner
 from ..human import KINECT_UPPER_10, synthetic
 from ..predict import constant_velocity
+from ._records import HandRecord, HandScore
 from ._workspace import Workspace
 
 __all__ = [
@@ -108,26 +109,27 @@ def human_obstacle(
         hs = sensed_pose(pred, ja, jb, u, radii, T, cfg.hold_sigma)
     hs = jax.block_until_ready(as_seen(hs, cfg))
     ms = 1e3 * (time.perf_counter() - t0)
-    record = hand_record(pred, filled, k_obs, n_f, fps)
-    record.update(waiting=bool(waiting), objects=np.asarray(objects))
+    record = hand_record(pred, filled, k_obs, n_f, fps, waiting=waiting, objects=objects)
     return hs, ms, record
 
 
-def hand_record(pred, filled, k, n_f, fps) -> dict:
+def hand_record(pred, filled, k, n_f, fps, waiting=False, objects=None) -> HandRecord:
     """What the MHD figures score of one prediction made at sensed frame ``k`` from the
     gap-filled window ``filled`` (n_p, J, 3): the eq. 4 mixture's mean and sd (n_f, J, 3),
     constant velocity over the same frames, the pose held still, and per action
-    hypothesis its weight (A,) and the hands' mean and sd (A, n_f, 2, 3; right, left)."""
+    hypothesis its weight (A,) and the hands' mean and sd (A, n_f, 2, 3; right, left);
+    ``waiting`` and ``objects`` (n_objects, 3) as the plan used them."""
     proba = np.asarray(pred.action_proba)[:, None, None, None]
     means, var = np.asarray(pred.mean), np.asarray(pred.var)
     mean = np.sum(proba * means, 0)
     mix_var = np.sum(proba * (var + means**2), 0) - mean**2  # eq. 4's mixture variance
     cv = np.asarray(cv_forecast(filled[None].astype(np.float32), n_f, fps))[0]
     hands = [KINECT_UPPER_10.joints.index(n) for n in ("hand_right", "hand_left")]
-    return dict(
+    return HandRecord(
         k=int(k), mean=mean, sd=np.sqrt(np.maximum(mix_var, 0)), cv=cv, hold=filled[-1],
         proba=proba[:, 0, 0, 0], hands_mean=means[:, :, hands],
-        hands_sd=np.sqrt(np.maximum(var[:, :, hands], 0)),
+        hands_sd=np.sqrt(np.maximum(var[:, :, hands], 0)), waiting=bool(waiting),
+        objects=None if objects is None else np.asarray(objects),
     )  # fmt: skip
 
 
@@ -137,8 +139,8 @@ def score_frames(predictor, person, obs_buf, valid_buf, n_p, n_f, fps, objects_a
     progress then and ``objects_at(k)`` (A, 3), scored on the frames whose hand moves.
     Replanning steps fall where the robot's moves put them, which need not sample the
     person's motion evenly; this does. The predictions are not conditioned on the task
-    (``LoopConfig.condition_on_task`` shapes the steps' only). Returns the ``score_hand``
-    dicts."""
+    (``LoopConfig.condition_on_task`` shapes the steps' only). Returns the
+    ``HandScore`` of each."""
     out = []
     for k in range(n_p - 1, len(obs_buf), step):
         if k + n_f >= person.n_frames:
@@ -178,25 +180,25 @@ def synthetic_pose(ws: Workspace) -> np.ndarray:
     return synthetic.body_poses(rest["right"][None], rest["left"][None], subj, ws.task)[0]
 
 
-def score_hand(person, rec, n_f):
+def score_hand(person, rec: HandRecord, n_f) -> HandScore | None:
     """MHD of the moving hand over the horizon (mixture mean, constant velocity, hold),
     and at the horizon's last frame the RMS over the axes of the mixture's sd and of its
     mean's error (``sd_end``, ``err_end``, m): how large the predicted hand is beside how
-    far off it is."""
-    k = rec["k"]
+    far off it is. None where no hand moves, or past the episode's end."""
+    k = rec.k
     if k + n_f >= person.n_frames:
         return None
     j = person.moving_hand(k, n_f)
     if j is None:
         return None
     truth = np.stack([person.frame_pose(k + 1 + i)[j] for i in range(n_f)])
-    hold = np.repeat(rec["hold"][None, j], n_f, 0)
+    hold = np.repeat(rec.hold[None, j], n_f, 0)
     score = lambda x: float(metrics.modified_hausdorff(x, truth))  # noqa: E731
     rms = lambda v: float(np.sqrt(np.mean(np.square(v))))  # noqa: E731
-    end_err = rec["mean"][-1, j] - truth[-1]
-    return dict(k=int(k), joint=int(j), mhd=score(rec["mean"][:, j]),
-                mhd_cv=score(rec["cv"][:, j]), mhd_hold=score(hold),
-                sd_end=rms(rec["sd"][-1, j]), err_end=rms(end_err))  # fmt: skip
+    end_err = rec.mean[-1, j] - truth[-1]
+    return HandScore(k=int(k), joint=int(j), mhd=score(rec.mean[:, j]),
+                     mhd_cv=score(rec.cv[:, j]), mhd_hold=score(hold),
+                     sd_end=rms(rec.sd[-1, j]), err_end=rms(end_err))  # fmt: skip
 
 
 def recent_frames(obs_buf, valid_buf, k_obs, n):

@@ -14,6 +14,7 @@ import numpy as np
 from ..human import KINECT_UPPER_10
 from ._measure import _Tally
 from ._person import KinectSensor, SimulatedPerson
+from ._records import StepRecord
 from ._track import Track
 from ._workspace import Workspace
 
@@ -112,8 +113,8 @@ class LoopState:
     """The phases to come (the rest of a fetch, or the move home)."""
     move_from: float = 0.0
     """When the last dwell ends: the next move starts then, s."""
-    steps: list[dict] = field(default_factory=list)
-    """The step records so far (``Episode.steps``)."""
+    steps: list[StepRecord] = field(default_factory=list)
+    """The step records so far (``Episode.steps``, ``StepRecord``)."""
     fetches: list[dict] = field(default_factory=list)
     """The finished fetches' records (``Episode.fetches``)."""
     fetch_rec: dict | None = None

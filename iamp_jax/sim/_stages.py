@@ -14,6 +14,7 @@ The person each plan sees is ``_obstacle.human_obstacle`` (here ``_obstacle_for`
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 
@@ -24,6 +25,7 @@ import numpy as np
 from .. import planner
 from ._obstacle import human_obstacle
 from ._phases import Dwell, LoopContext, LoopState, Move, MoveQuery
+from ._records import Check, Failure, PlanOutcome, StepRecord
 from ._timing import J_FLOOR, accel_integral, nominal_duration, retimed, waypoint_grid
 from ._track import Track
 
@@ -35,7 +37,7 @@ not re-checked in its last second (the dwell's re-check takes over at arrival)."
 
 TRACK_AHEAD_S = 1.0
 """How far ahead each step records the committed track's flange path
-(``Episode.steps[i]["track_flange"]``), s."""
+(``StepRecord.track_flange``), s."""
 
 _plan = jax.jit(planner.plan, static_argnames="config")
 _verify = jax.jit(planner.verify, static_argnames="config")
@@ -139,7 +141,7 @@ def _recheck(ctx: LoopContext, state: LoopState, move: MoveQuery, end: float):
     return _executes(track, times, warm, prob, ctx.config.planner), times, warm, ms, hand
 
 
-def decide(ctx: LoopContext, state: LoopState) -> dict | None:
+def decide(ctx: LoopContext, state: LoopState) -> Check | None:
     """What the robot does from the step's end (``state.t + step_s``) on: ``state.phase``.
 
     An idle robot takes the next phase of its queue (a move's nominal timing is set as it
@@ -150,7 +152,7 @@ def decide(ctx: LoopContext, state: LoopState) -> dict | None:
     pose breaks the bound, it ends now.
 
     Returns:
-      The dwell's re-check record (``ok``, ``bound``, ``what``), or None where none ran.
+      The dwell's re-check, or None where none ran.
     """
     cfg, ws, s = ctx.config, ctx.ws, state
     dt = cfg.step_s
@@ -222,10 +224,9 @@ def decide(ctx: LoopContext, state: LoopState) -> dict | None:
                 objects = _objects_now(ctx, s)
                 move = MoveQuery(t_next, q, rest, q, objects, s.k_sensed, len(s.steps))
                 chk, *_, ms, _ = _recheck(ctx, s, move, t_next + cfg.min_move_s)
-                ok = bool(chk.feasible)
-                dwell_check = dict(ok=ok, bound=float(chk.max_bound), what=phase.what)
+                dwell_check = Check(bool(chk.feasible), float(chk.max_bound), phase.what)
                 s.tally.pred_ms.append(ms)
-                if not ok:
+                if not dwell_check.ok:
                     s.tally.dwells_cut += 1
                     phase.until = t_next
                     continue
@@ -233,7 +234,7 @@ def decide(ctx: LoopContext, state: LoopState) -> dict | None:
     return dwell_check
 
 
-def plan_step(ctx: LoopContext, state: LoopState, dwell_check: dict | None = None) -> dict:
+def plan_step(ctx: LoopContext, state: LoopState, dwell_check: Check | None = None) -> StepRecord:
     """Sense, predict and plan the move under way from the step's end on, and commit it.
 
     In a move's last second (``LoopConfig.recheck``) the committed track is re-checked
@@ -246,16 +247,14 @@ def plan_step(ctx: LoopContext, state: LoopState, dwell_check: dict | None = Non
       dwell_check: ``decide``'s re-check of the dwell under way, or None.
 
     Returns:
-      The step's record (``Episode.steps``): ``t``, ``status``, ``what``; ``dwell`` where
-      a dwell was re-checked; ``recheck`` where a move's last second was; where it
-      planned, the plan's outcome (``_plan_move``).
+      The step's record: its ``dwell`` re-check (``decide``'s), the ``recheck`` of a
+      move's last second, the ``plan``'s outcome (``_plan_move``), and the prediction's
+      ``hand`` and time, where each ran.
     """
     cfg, track, phase = ctx.config, state.track, state.phase
     dt = cfg.step_s
     t_next = state.t + dt
-    step = dict(t=state.t, status=None, what=None if phase is None else phase.what)
-    if dwell_check is not None:
-        step["dwell"] = dwell_check
+    step = StepRecord(t=state.t, what=None if phase is None else phase.what, dwell=dwell_check)
     if isinstance(phase, Move) and state.k_sensed >= 0:
         t_s = t_next if phase.planned else max(t_next, phase.start)  # plan start
         q1 = track(t_s)
@@ -272,18 +271,19 @@ def plan_step(ctx: LoopContext, state: LoopState, dwell_check: dict | None = Non
             # re-committed as checked (the spline through its own samples), or replanned
             chk, times, warm, ms, hand = _recheck(ctx, state, move, track.end)
             state.tally.pred_ms.append(ms)
-            checked = dict(ok=bool(chk.feasible), bound=float(chk.max_bound))
-            if checked["ok"]:
+            checked = Check(bool(chk.feasible), float(chk.max_bound))
+            if checked.ok:
                 track.commit(times, warm)
             else:
                 state.tally.rechecks_failed += 1
-            step.update(recheck=checked, hand=hand, predict_ms=ms)
-        if not phase.planned or remaining >= 2 * dt or (checked and not checked["ok"]):
-            step.update(_plan_move(ctx, state, phase, move))
+            step = dataclasses.replace(step, recheck=checked, hand=hand, predict_ms=ms)
+        if not phase.planned or remaining >= 2 * dt or (checked and not checked.ok):
+            plan, hand, ms = _plan_move(ctx, state, phase, move)
+            step = dataclasses.replace(step, plan=plan, hand=hand, predict_ms=ms)
     return step
 
 
-def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery) -> dict:
+def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery):
     """Plan ``phase`` from ``move``'s start state and commit what runs.
 
     ``hold_if_infeasible`` in the loop's terms, checked as executed (the track runs the
@@ -293,10 +293,7 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
     least risky executable motion.
 
     Returns:
-      The step record's planning fields: ``status``, ``bound``, ``plan_ms``,
-      ``predict_ms``, ``hand``, ``braking``, ``refused`` (an ok plan whose spline fails),
-      ``kept``, ``escape``, ``duration`` (s), ``why`` (the failed plan's check, or None),
-      ``start`` (s), ``detour`` and ``yielded``.
+      (``PlanOutcome``, the prediction's ``HandRecord`` or None, its time in ms).
     """
     cfg, track, tally = ctx.config, state.track, state.tally
     pcfg, dt = cfg.planner, cfg.step_s
@@ -313,7 +310,7 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
         t0 = time.perf_counter()
         (times, prob, res, warm), end, detour, yielded = _detour_rule(
             cfg, solve, move, (times, prob, res, warm), end, at_rest, tally,
-            waiting=bool(hand and hand.get("waiting")),
+            waiting=hand is not None and hand.waiting,
         )  # fmt: skip
         phase.end = end
         p_ms += 1e3 * (time.perf_counter() - t0)
@@ -343,8 +340,7 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
         plan_q = np.asarray(res.trajectory, np.float64)
         plan_q[0] = q1
         chk = _executes(track, times, plan_q, prob, pcfg)
-        why = dict(limits=bool(chk.limits_ok), bound=float(chk.max_bound),
-                   clearance=float(chk.clearance))  # fmt: skip
+        why = Failure(bool(chk.limits_ok), float(chk.max_bound), float(chk.clearance))
         # the committed motion or the plain min-jerk line, checked against the
         # new prediction (as executed), may still do
         line = np.asarray(_line(prob, pcfg)[0], np.float64)
@@ -383,13 +379,13 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
         track.commit(times, traj)
         phase.end = end + dt
     phase.planned = True
-    return dict(
+    outcome = PlanOutcome(
         status=int(res.status), bound=float(res.max_bound), plan_ms=tally.plan_ms[-1],
-        predict_ms=ms, hand=hand, braking=not ran_ok and kept is None,
-        refused=bool(res.ok) and not ran_ok,
+        braking=not ran_ok and kept is None, refused=bool(res.ok) and not ran_ok,
         kept=kept is not None, escape=escape, duration=float(end - t_s),
         why=why, start=float(t_s), detour=detour, yielded=yielded is not None,
     )  # fmt: skip
+    return outcome, hand, ms
 
 
 def _delay(state: LoopState, dt: float) -> None:
@@ -399,7 +395,7 @@ def _delay(state: LoopState, dt: float) -> None:
         state.fetch_rec["delay"] += dt
 
 
-def execute(ctx: LoopContext, state: LoopState, step: dict) -> bool:
+def execute(ctx: LoopContext, state: LoopState, step: StepRecord) -> bool:
     """Execute [t, t + step_s] on the committed track, with MuJoCo's ground truth at
     ``physics_dt``, and record ``step`` (with the track's flange path ahead).
 
@@ -419,8 +415,8 @@ def execute(ctx: LoopContext, state: LoopState, step: dict) -> bool:
     # the committed track's flange over the next TRACK_AHEAD_S (the demo's GIF draws it;
     # sampled at the physics steps' count, so no new program is compiled)
     ahead = t_next + np.linspace(0.0, TRACK_AHEAD_S, phys.size)
-    step["track_flange"] = np.asarray(_flanges(robot, track(ahead).astype(np.float32)))[::5]
-    s.steps.append(step)
+    flange = np.asarray(_flanges(robot, track(ahead).astype(np.float32)))[::5]
+    s.steps.append(dataclasses.replace(step, track_flange=flange))
     qs = track(phys)
     qds = np.stack([track.velocity(x) for x in phys]) if ctx.position else None
     flanges = np.asarray(_flanges(robot, qs.astype(np.float32)))

@@ -299,29 +299,29 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert ep.metrics.compiles == 0
     assert ep.metrics.plan_steps > 5
     assert ep.human is not None and ep.human.shape == (len(ep.times), 10, 3)
-    planned = [s for s in ep.steps if s["status"] is not None]
-    assert planned and all(s["duration"] > 0 for s in planned)
+    planned = [s.plan for s in ep.steps if s.plan is not None]
+    assert planned and all(p.duration > 0 for p in planned)
     # an escape (the least risky plan) happens only where braking was needed
-    assert all(s["braking"] for s in planned if s["escape"])
-    assert sum(s["escape"] for s in planned) == ep.metrics.escapes
+    assert all(p.braking for p in planned if p.escape)
+    assert sum(p.escape for p in planned) == ep.metrics.escapes
     # a yield (braking instead of a detour) happens only for an ok plan that detours,
     # from a moving start; every ok plan is measured against the straight line
     ratio = 3.0  # the detour rules as an option (off by default)
     assert sim.LoopConfig().detour_ratio == 0
-    assert all(s["detour"] is not None for s in planned if s["status"] == 0)
-    assert all(s["status"] == 0 and s["detour"] > ratio for s in planned if s["yielded"])
-    assert sum(s["yielded"] for s in planned) == ep.metrics.yields
+    assert all(p.detour is not None for p in planned if p.status == 0)
+    assert all(p.status == 0 and p.detour > ratio for p in planned if p.yielded)
+    assert sum(p.yielded for p in planned) == ep.metrics.yields
     # the MHD at every second sensed frame: the replanning steps' scores on the frames
     # both saw (one hand record serves both), and more windows than the steps
     m = ep.metrics
-    frames = {h["k"]: h for h in ep.hand_frames}
-    both = [s["hand_score"] for s in ep.steps if s.get("hand_score") and s["hand"]["k"] in frames]
-    assert both and all(h == frames[h["k"]] for h in both)
+    frames = {h.k: h for h in ep.hand_frames}
+    both = [s.hand_score for s in ep.steps if s.hand_score and s.hand.k in frames]
+    assert both and all(h == frames[h.k] for h in both)
     assert m.mhd_frames_windows == len(frames) > 2 * m.mhd_windows > 0
-    assert m.mhd_frames_cm == pytest.approx(100 * np.mean([h["mhd"] for h in frames.values()]))
+    assert m.mhd_frames_cm == pytest.approx(100 * np.mean([h.mhd for h in frames.values()]))
     # the predicted hand's size beside its error at the horizon, on the same frames
-    sd_end = np.array([h["sd_end"] for h in frames.values()])
-    err_end = np.array([h["err_end"] for h in frames.values()])
+    sd_end = np.array([h.sd_end for h in frames.values()])
+    err_end = np.array([h.err_end for h in frames.values()])
     assert np.all(sd_end > 0) and np.all(err_end >= 0)
     assert m.hand_sd_end_cm == pytest.approx(100 * np.sqrt(np.mean(sd_end**2)))
     assert m.hand_err_end_cm == pytest.approx(100 * np.sqrt(np.mean(err_end**2)))
@@ -330,25 +330,25 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     # first tick after the arrival (the step that sees the arrival plans from its end)
     # (or at once, where holding the release broke the bound: the dwell was cut)
     step_s = sim.LoopConfig().step_s
-    starts = np.array([s["start"] for s in planned])
+    starts = np.array([p.start for p in planned])
     released = [d["released_s"] for d in ep.deliveries]
     assert released
-    cuts = [s["t"] + 0.5 for s in ep.steps if s.get("dwell") and not s["dwell"]["ok"]]
+    cuts = [s.t + 0.5 for s in ep.steps if s.dwell and not s.dwell.ok]
     for r in released:
         tick = step_s * np.ceil(r / step_s - 1e-6)  # the first tick at or after the arrival
         left = np.min(np.abs(starts - max(r + grasp_s, tick)))
         assert left < 0.011 or any(r < c < r + grasp_s for c in cuts), (r, starts, cuts)
     # the re-checks where the loop does not plan: a move's last second (its committed
     # track checked against the new prediction; replanned where it fails) and the dwells
-    rechecked = [s for s in ep.steps if s.get("recheck")]
-    assert rechecked and any(s.get("dwell") for s in ep.steps)
+    rechecked = [s for s in ep.steps if s.recheck]
+    assert rechecked and any(s.dwell for s in ep.steps)
     for s in rechecked:
-        assert s["hand"] is not None and s["what"] in ("pick", "place", "home")
-        assert (s["status"] is None) == s["recheck"]["ok"], s  # a failed one replans
+        assert s.hand is not None and s.what in ("pick", "place", "home")
+        assert (s.status is None) == s.recheck.ok, s  # a failed one replans
     for s in ep.steps:
-        if s.get("dwell") and not s["dwell"]["ok"]:  # a cut dwell: the next move plans now
-            assert s["status"] is not None and s["start"] == pytest.approx(s["t"] + 0.5), s
-    assert ep.metrics.rechecks_failed == sum(not s["recheck"]["ok"] for s in rechecked)
+        if s.dwell and not s.dwell.ok:  # a cut dwell: the next move plans now
+            assert s.status is not None and s.plan.start == pytest.approx(s.t + 0.5), s
+    assert ep.metrics.rechecks_failed == sum(not s.recheck.ok for s in rechecked)
     assert ep.metrics.dwells_cut == len(cuts)
     # the person takes an object only once the gripper has let go and moved clear_m away
     taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
@@ -370,9 +370,9 @@ def test_closed_loop_that_ignores_the_person_is_the_straight_line_baseline(train
     programs, while MuJoCo still measures contacts and distance to the real person."""
     ep = _episode(trained, seed=1, prediction=False, avoid=False, max_time=12.0)
     m = ep.metrics
-    planned = [s for s in ep.steps if s["status"] is not None]
+    planned = [s for s in ep.steps if s.status is not None]
     assert m.compiles == 0 and len(planned) > 5
-    assert all(s["status"] == 0 and s["bound"] == 0.0 for s in planned)
+    assert all(s.status == 0 and s.bound == 0.0 for s in planned)
     assert m.ok_fraction == 1.0 and m.escapes == 0 and m.yields == 0
     assert np.isfinite(m.min_distance_m) and np.isfinite(m.smoothness)
     # the acceleration figures come from the executed motion, through eq. 12's code
