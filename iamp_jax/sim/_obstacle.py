@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +19,9 @@ from ..human import KINECT_UPPER_10, synthetic
 from ..predict import constant_velocity
 from ._records import HandRecord, HandScore
 from ._workspace import Workspace
+
+if TYPE_CHECKING:
+    from ._phases import LoopContext, LoopState
 
 __all__ = [
     "as_seen",
@@ -57,23 +61,27 @@ def spheres_fn(skeleton):
 
 
 def human_obstacle(
-    predictor, cfg, obs_buf, valid_buf, n_p, n_f, fps, person, k_obs, objects, spheres,
-    rel_times, ja, jb, u, radii, delivered,
-):  # fmt: skip
-    """Human sphere Gaussians for one plan, the prediction time (ms) and the hand record.
+    ctx: LoopContext, state: LoopState, k_obs: int, objects, rel_times
+) -> tuple[planner.HumanSpheres, float, HandRecord | None]:
+    """The person as one plan sees them: their sphere Gaussians, the prediction time (ms)
+    and the hand record.
 
-    The last ``n_p`` sensed frames up to frame ``k_obs`` (``obs_buf`` / ``valid_buf``,
-    gaps filled) go to ``predictor.predict`` with the person's progress and the object
-    positions; the prediction arm (``cfg.prediction``) plans against its mixture at
-    ``rel_times`` (T,) s after that frame (``spheres``), unless the task says the person
-    can only be waiting (``LoopConfig.task_aware``: nothing in ``delivered`` left to
-    take, and at rest), when it holds the current pose with its sensing variance as the
-    no-prediction arm always does (``sensed_pose``; ``ja, jb, u, radii`` place the
-    skeleton's spheres). Without
-    ``cfg.avoid`` the held pose gets weight 0: the plan sees no one. The record
+    The last ``ctx.n_p`` sensed frames up to frame ``k_obs`` (``state.obs_buf`` /
+    ``valid_buf``, gaps filled) go to ``ctx.predictor.predict`` with the person's progress
+    and the ``objects`` (n_objects, 3) positions; the prediction arm
+    (``LoopConfig.prediction``) plans against its mixture at ``rel_times`` (T,) s after
+    that frame (``ctx.spheres``), unless the task says the person can only be waiting
+    (``LoopConfig.task_aware``: nothing in ``state.delivered`` left to take, and at
+    rest), when it holds the current pose with its sensing variance as the no-prediction
+    arm always does (``sensed_pose``, on the skeleton's ``ctx.sphere_weights``). Without
+    ``LoopConfig.avoid`` the held pose gets weight 0: the plan sees no one. The record
     (None when a joint was untracked over the whole window) holds the mixture's mean and
     sd, constant velocity and the held pose over the n_f frames (``hand_record``), for the
     MHD figures, and the object positions the prediction was given."""
+    cfg, person, predictor = ctx.config, ctx.person, ctx.predictor
+    n_p, n_f, fps = ctx.n_p, ctx.n_f, ctx.fps
+    obs_buf, valid_buf, delivered = state.obs_buf, state.valid_buf, state.delivered
+    ja, jb, u, radii = ctx.sphere_weights
     t0 = time.perf_counter()
     obs, valid = recent_frames(obs_buf, valid_buf, k_obs, n_p)
     if len(obs) < n_p:  # pad the start of the episode with its first frame
@@ -104,7 +112,7 @@ def human_obstacle(
     use = available if cfg.condition_on_task and available is not None and available.any() else None
     pred = predictor.predict(obs, progress, valid=valid, objects=objects, available=use)
     if cfg.prediction and cfg.avoid and not waiting:
-        hs = spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
+        hs = ctx.spheres(pred, jnp.asarray(rel_times, jnp.float32), pred.anchor)
     else:  # no prediction, or nothing the person could take (they wait), or no avoidance
         hs = sensed_pose(pred, ja, jb, u, radii, T, cfg.hold_sigma)
     hs = jax.block_until_ready(as_seen(hs, cfg))

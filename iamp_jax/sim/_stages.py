@@ -9,7 +9,7 @@ episode's ``LoopContext`` and its ``LoopState``, which it advances in place:
 - ``execute``: the step on the committed track, with MuJoCo's ground truth at the
   physics rate (the person, the sensor, grasps, releases and deliveries).
 
-The person each plan sees is ``_obstacle.human_obstacle`` (here ``_obstacle_for``).
+The person each plan sees is ``_obstacle.human_obstacle``.
 """
 
 from __future__ import annotations
@@ -87,16 +87,6 @@ def _objects_now(ctx: LoopContext, state: LoopState) -> np.ndarray:
     return np.asarray(_object_positions(ctx, state, state.t), np.float32)
 
 
-def _obstacle_for(ctx: LoopContext, state: LoopState, k_obs: int, objects, rel_times):
-    """``human_obstacle`` of the frames sensed up to ``k_obs``, at ``rel_times`` (T,) s
-    after it: (human spheres, prediction ms, hand record or None)."""
-    ja, jb, u, radii = ctx.sphere_weights
-    return human_obstacle(
-        ctx.predictor, ctx.config, state.obs_buf, state.valid_buf, ctx.n_p, ctx.n_f, ctx.fps,
-        ctx.person, k_obs, objects, ctx.spheres, rel_times, ja, jb, u, radii, state.delivered,
-    )  # fmt: skip
-
-
 def _predict(ctx: LoopContext, state: LoopState, move: MoveQuery, end: float, warm_path):
     """The person at the move's waypoint times, as its planning problem.
 
@@ -114,7 +104,7 @@ def _predict(ctx: LoopContext, state: LoopState, move: MoveQuery, end: float, wa
     # eq. 6's window: within the prediction's horizon, and at least the executed step
     horizon = max(min(cfg.window_s, k_obs / fps + n_f / fps - t_s), cfg.step_s)
     times = t_s + waypoint_grid(end - t_s, cfg.planner, horizon)
-    hs, ms, hand = _obstacle_for(ctx, state, k_obs, objects, times - k_obs / fps)
+    hs, ms, hand = human_obstacle(ctx, state, k_obs, objects, times - k_obs / fps)
     warm = None if warm_path is None else warm_path(times)
     prob = planner.PlanningProblem.create(
         ctx.ws.robot, q1, goal, times=times - t_s, qd_start=qd1, boxes=ctx.ws.boxes, human=hs,
