@@ -16,7 +16,9 @@ from ._person import BEHAVIOURS as BEHAVIOURS
 from ._person import KinectSensor as KinectSensor
 from ._person import SimulatedPerson as SimulatedPerson
 from ._records import Check as Check
+from ._records import Delivery as Delivery
 from ._records import Failure as Failure
+from ._records import Fetch as Fetch
 from ._records import HandPlot as HandPlot
 from ._records import HandRecord as HandRecord
 from ._records import HandScore as HandScore
@@ -71,6 +73,8 @@ __all__: list[str] = [
     "Phase",
     "MoveQuery",
     "StepRecord",
+    "Fetch",
+    "Delivery",
     "PlanOutcome",
     "Check",
     "Failure",

@@ -13,7 +13,7 @@ from .. import metrics
 from ..human import KINECT_UPPER_10
 from ._metrics import TOP_FRACTION, EpisodeMetrics
 from ._obstacle import score_frames, score_hand
-from ._records import HandPlot, HandScore, StepRecord
+from ._records import Delivery, Fetch, HandPlot, HandScore, StepRecord
 
 if TYPE_CHECKING:
     from ._phases import LoopContext, LoopState
@@ -35,12 +35,12 @@ class Episode:
     """Per step, its ``StepRecord``: the phase, the re-checks, the plan's outcome
     (``PlanOutcome``: status, bound, braking, escapes, ...), the prediction's hand
     record and its score against the truth (``hand_score``, None where no hand moves)."""
-    fetches: list = field(default_factory=list)
-    """Per robot fetch: progress state before, object id, delay, progress state after."""
-    deliveries: list = field(default_factory=list)
-    """Per delivered object: ``obj``, ``released_s`` (the gripper lets go),
-    ``delivered_s`` (it has moved ``clear_m`` away; missing if it never did) and
-    ``grasped_s`` (the person's hand closes on it; None if they never took it)."""
+    fetches: list[Fetch] = field(default_factory=list)
+    """Per finished robot fetch, its ``Fetch`` (progress state before and after, object,
+    delay): one Q-learning step (``Fetch.transition``)."""
+    deliveries: list[Delivery] = field(default_factory=list)
+    """Per released object, its ``Delivery``: when the gripper let go, when the object
+    was there for the person and when their hand closed on it."""
     contact_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Physics times with at least one robot-human contact."""
     min_distance: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -169,16 +169,15 @@ def _measure(ctx: LoopContext, state: LoopState, wall: float, n_compiles: int) -
         realtime_factor=float(t / wall) if wall > 0 else float("nan"),
         tracking_error_rad=float(np.max(np.abs(q_exec - q_ref))),
         finished=bool(person.completion_time() is not None and all_fetched),
-        fetch_order=tuple(int(f["action"]) for f in fetches),
+        fetch_order=tuple(int(f.action) for f in fetches),
         person_order=tuple(int(a) for a in person.done_actions),
     )
     last = (person.n_frames - 2) / fps
     human = np.stack([person.pose(min(x, last)) for x in sample_t])
-    for rec in handover.values():
-        rec["grasped_s"] = person.grasp_time(rec["obj"])
+    deliveries = [replace(d, grasped_s=person.grasp_time(d.obj)) for d in handover.values()]
     return Episode(
-        metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=fetches,
-        deliveries=list(handover.values()), contact_times=contact_t, min_distance=dist_t,
+        metrics=m, times=sample_t, q=q_exec, steps=steps, fetches=list(fetches),
+        deliveries=deliveries, contact_times=contact_t, min_distance=dist_t,
         human=human, hand_frames=frames,
     )  # fmt: skip
 

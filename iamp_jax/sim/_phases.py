@@ -14,7 +14,7 @@ import numpy as np
 from ..human import KINECT_UPPER_10
 from ._measure import _Tally
 from ._person import KinectSensor, SimulatedPerson
-from ._records import StepRecord
+from ._records import Delivery, Fetch, StepRecord
 from ._track import Track
 from ._workspace import Workspace
 
@@ -99,8 +99,8 @@ class LoopState:
     """Object id -> (3,) flange position at its release, m."""
     delivered: set[int] = field(default_factory=set)
     """Objects released whose gripper has moved ``clear_m`` away (or the arm parked)."""
-    handover: dict[int, dict] = field(default_factory=dict)
-    """Object id -> its ``Episode.deliveries`` record (``obj``, ``released_s``, ...)."""
+    handover: dict[int, Delivery] = field(default_factory=dict)
+    """Object id -> its ``Delivery`` (``Episode.deliveries``), from its release on."""
     fetched: list[int] = field(default_factory=list)
     """Objects whose fetch ended (released), in order."""
     attached: int | None = None
@@ -115,10 +115,10 @@ class LoopState:
     """When the last dwell ends: the next move starts then, s."""
     steps: list[StepRecord] = field(default_factory=list)
     """The step records so far (``Episode.steps``, ``StepRecord``)."""
-    fetches: list[dict] = field(default_factory=list)
+    fetches: list[Fetch] = field(default_factory=list)
     """The finished fetches' records (``Episode.fetches``)."""
-    fetch_rec: dict | None = None
-    """The record of the fetch under way (``state``, ``action``, ``delay`` s, ``start`` s)."""
+    fetch_rec: Fetch | None = None
+    """The fetch under way (its ``after`` still None)."""
     tally: _Tally = field(default_factory=_Tally)
     """What the episode counts as it runs."""
     q_phys: list[np.ndarray] = field(default_factory=list)

@@ -1,4 +1,6 @@
-"""What one closed-loop step records (``Episode.steps``): typed, frozen records.
+"""What a closed-loop episode records, step by step (``Episode.steps``), fetch by fetch
+(``Episode.fetches``) and object by object (``Episode.deliveries``): typed, frozen
+records.
 
 - ``StepRecord``: one step of the loop: its time and phase, and what its stages did (the
   dwell or last-second re-check, the plan's outcome, the hand the prediction showed, the
@@ -6,6 +8,8 @@
 - ``Check``: a re-check of what the robot will do against the latest prediction;
 - ``PlanOutcome``: what planning the move did (``_stages._plan_move``), with ``Failure``
   for the failed plan's own check;
+- ``Fetch``: one robot fetch (a Q-learning step, ``Fetch.transition``), and ``Delivery``:
+  one object released for the person, with when it was there and when it was taken;
 - ``HandRecord``: what the MHD figures score of one prediction (``_obstacle.hand_record``),
   ``HandScore``: its score against the truth (``_obstacle.score_hand``), and
   ``HandPlot``: the right hand at its horizon beside the truth (the demo's plot).
@@ -17,7 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Check", "Failure", "HandPlot", "HandRecord", "HandScore", "PlanOutcome", "StepRecord"]
+__all__ = [
+    "Check", "Delivery", "Failure", "Fetch", "HandPlot", "HandRecord", "HandScore", "PlanOutcome",
+    "StepRecord",
+]  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,3 +178,61 @@ class StepRecord:
     def bound(self) -> float | None:
         """The plan's largest collision bound, or None where the step did not plan."""
         return None if self.plan is None else self.plan.bound
+
+
+@dataclass(frozen=True, slots=True)
+class Fetch:
+    """One robot fetch (``Fetch_i``) of an episode: one MDP step of the task policy."""
+
+    state: tuple[int, ...]
+    """(m_h + m_r,) the progress state where the policy chose it (the person's counts,
+    then the robot's)."""
+    action: int
+    """The object fetched."""
+    start: float
+    """When it started, s."""
+    delay: float = 0.0
+    """Its measured execution delay (braking, yields), s."""
+    after: tuple[int, ...] | None = None
+    """The progress state when the robot could choose again (None: under way)."""
+
+    def transition(self, model, next_proba=None):
+        """This fetch as the Q-learning step ``task.Transition`` (p, a_r, R, p'): R is
+        ``task.task_reward`` of the measured delay (eq. 5's R_prep less the delay)."""
+        from .. import task
+
+        if self.after is None:
+            raise ValueError("the fetch is still under way: it has no next progress state.")
+        r_prep = task.prep_reward(model, self.state, self.action, next_proba)
+        reward = task.task_reward(model, self.state, self.action, self.delay, next_proba)
+        return task.Transition(self.state, self.action, reward, self.after, r_prep, self.delay)
+
+    def to_json(self) -> dict:
+        """The fetch as plain JSON types (``from_json`` inverts it)."""
+        after = None if self.after is None else [int(x) for x in self.after]
+        return dict(state=[int(x) for x in self.state], action=int(self.action),
+                    start=float(self.start), delay=float(self.delay), after=after)  # fmt: skip
+
+    @classmethod
+    def from_json(cls, d: dict) -> Fetch:
+        """The inverse of ``to_json``."""
+        after = d.get("after")  # (records written before ``start`` was kept lack it)
+        start = float(d.get("start", float("nan")))
+        after = None if after is None else tuple(int(x) for x in after)
+        state = tuple(int(x) for x in d["state"])
+        return cls(state, int(d["action"]), start, float(d["delay"]), after)
+
+
+@dataclass(frozen=True, slots=True)
+class Delivery:
+    """One object the robot released for the person (``Episode.deliveries``), s."""
+
+    obj: int
+    """The object."""
+    released_s: float
+    """When the gripper let go of it."""
+    delivered_s: float | None = None
+    """When it was there for the person: the gripper ``clear_m`` away, or the arm parked
+    (None: never)."""
+    grasped_s: float | None = None
+    """When the person's hand closed on it (None: never)."""

@@ -194,6 +194,16 @@ def train_policy(sc: Scenario, db, config: ReproduceConfig):
     return table, model, next_proba
 
 
+def learn_fetches(table, fetches, model, next_proba) -> None:
+    """Update the Q ``table`` with each finished ``Fetch`` of an episode, in order, as its
+    ``task.Transition`` (the measured delay in the reward; eq. 5's R_prep of ``model``
+    with ``next_proba``)."""
+    for f in fetches:
+        if f.after is not None:
+            t = f.transition(model, next_proba)
+            table.update(t.p, t.a_r, t.reward, t.p_next)
+
+
 def arm_loop(loop: LoopConfig, arm: str) -> LoopConfig:
     """``loop`` for one arm of ``ARMS``: "pred" (the predictor's mixture), "nopred" (the
     current pose only) or "blind" (the straight-line baseline: no one)."""
@@ -275,10 +285,7 @@ def run_scenario(
         return ep
 
     def learn(q_table, ep):
-        for f in ep.fetches:
-            if "after" in f:
-                r = tasks.task_reward(model, f["state"], f["action"], f["delay"], next_proba)
-                q_table.update(f["state"], f["action"], r, f["after"])
+        learn_fetches(q_table, ep.fetches, model, next_proba)
 
     arms = _run_seeds(config.seed_list, config.arms, table, run_arm, learn)
     return dict(scenario=sc, arms=arms, seeds=list(config.seed_list), train_s=train_s,

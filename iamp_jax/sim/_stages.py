@@ -25,7 +25,7 @@ import numpy as np
 from .. import planner
 from ._obstacle import human_obstacle
 from ._phases import Dwell, LoopContext, LoopState, Move, MoveQuery
-from ._records import Check, Failure, PlanOutcome, StepRecord
+from ._records import Check, Delivery, Failure, Fetch, PlanOutcome, StepRecord
 from ._timing import J_FLOOR, accel_integral, nominal_duration, retimed, waypoint_grid
 from ._track import Track
 
@@ -160,10 +160,12 @@ def decide(ctx: LoopContext, state: LoopState) -> Check | None:
                     )
                     s.phase.planned = False
                 continue
-            options = [a for a in ctx.ids if a not in s.fetched and a not in (s.fetch_rec or {})]
+            under_way = None if s.fetch_rec is None else s.fetch_rec.action
+            options = [a for a in ctx.ids if a not in s.fetched and a != under_way]
             if s.fetch_rec is not None:
-                s.fetch_rec["after"] = _progress_state(ctx, s, t_next)
-                s.fetches.append(s.fetch_rec)
+                s.fetches.append(
+                    dataclasses.replace(s.fetch_rec, after=_progress_state(ctx, s, t_next))
+                )
                 s.fetch_rec = None
             if options:
                 p = _progress_state(ctx, s, t_next)
@@ -171,7 +173,7 @@ def decide(ctx: LoopContext, state: LoopState) -> Check | None:
                 if a not in options:
                     raise ValueError(f"the task policy chose {a}, not one of {options}.")
                 i = ctx.ids.index(a)
-                s.fetch_rec = dict(state=p, action=a, delay=0.0, start=t_next)
+                s.fetch_rec = Fetch(state=p, action=a, start=t_next)
                 s.queue = [
                     Move(goal=ws.q_pick[i], obj=a, what="pick"),
                     Dwell(s=cfg.grasp_s, obj=a, what="grasp"),
@@ -382,7 +384,7 @@ def _delay(state: LoopState, dt: float) -> None:
     """Count ``dt`` s of delay, for the episode and the fetch under way."""
     state.tally.delay += dt
     if state.fetch_rec is not None:
-        state.fetch_rec["delay"] += dt
+        state.fetch_rec = dataclasses.replace(state.fetch_rec, delay=state.fetch_rec.delay + dt)
 
 
 def execute(ctx: LoopContext, state: LoopState, step: StepRecord) -> bool:
@@ -424,12 +426,12 @@ def execute(ctx: LoopContext, state: LoopState, step: StepRecord) -> bool:
             elif ev[1] == "release":
                 s.attached = None
                 s.released[ev[2]] = flanges[n]
-                s.handover[ev[2]] = dict(obj=int(ev[2]), released_s=float(tau))
+                s.handover[ev[2]] = Delivery(obj=int(ev[2]), released_s=float(tau))
         for a, at in s.released.items():
             away = np.linalg.norm(flanges[n] - at) >= cfg.clear_m - 1e-9
             if a not in s.delivered and (away or parked):
                 s.delivered.add(a)
-                s.handover[a]["delivered_s"] = float(tau)
+                s.handover[a] = dataclasses.replace(s.handover[a], delivered_s=float(tau))
         person.advance(
             tau, s.delivered, robot_delivering=delivering, robot_goal=goal, robot_at=flanges[n]
         )

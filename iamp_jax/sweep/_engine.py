@@ -90,12 +90,11 @@ def _progress(total: int, initial: int, enabled: bool, desc: str):
 
 
 def _learn(model, next_proba):
-    from .. import task as tasks
+    from ..sim import Fetch
+    from ..sim._reproduce import learn_fetches
 
     def learn(table, fetches):
-        for f in fetches:
-            r = tasks.task_reward(model, tuple(f["state"]), f["action"], f["delay"], next_proba)
-            table.update(tuple(f["state"]), f["action"], r, tuple(f["after"]))
+        learn_fetches(table, [Fetch.from_json(f) for f in fetches], model, next_proba)
 
     return learn
 

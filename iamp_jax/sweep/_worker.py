@@ -112,11 +112,7 @@ def _episode(task: dict, blob: bytes) -> dict:
         choose=policy_chooser(task["table"]), behaviour=sc.behaviour,
         config=arm_loop(loop, arm), seed=seed,
     )  # fmt: skip
-    fetches = [
-        dict(state=[int(x) for x in f["state"]], action=int(f["action"]),
-             delay=float(f["delay"]), after=[int(x) for x in f["after"]])
-        for f in ep.fetches if "after" in f
-    ]  # fmt: skip
+    fetches = [f.to_json() for f in ep.fetches if f.after is not None]
     return dict(metrics=ep.metrics.to_json(), fetches=fetches if arm == "pred" else [])
 
 

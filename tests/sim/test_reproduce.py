@@ -170,11 +170,12 @@ def test_run_scenario_pairs_the_arms_on_the_seeds_of_the_block(monkeypatch):
     monkeypatch.setattr(_reproduce, "workspace", lambda *a: SimpleNamespace(task=None))
     monkeypatch.setattr(_reproduce.synthetic, "draw_subject", lambda t, seed, name: seed)
     monkeypatch.setattr(_reproduce.tasks, "task_reward", lambda *a: 10.0)
+    monkeypatch.setattr(_reproduce.tasks, "prep_reward", lambda *a: 1.0)
 
     def run_episode(ws, pred, order, *, subject, scene, choose, behaviour, config, seed):
         arm = "pred" if config.prediction else ("nopred" if config.avoid else "blind")
         calls.append((arm, seed, subject, choose((0,), {0, 1})))
-        fetch = dict(state=(0,), action=1, delay=0.0, after=(1,))
+        fetch = sim.Fetch(state=(0,), action=1, start=0.0, after=(1,))
         return SimpleNamespace(metrics=_episode(completion_s=float(seed)), fetches=[fetch])
 
     monkeypatch.setattr(_reproduce, "run_episode", run_episode)
@@ -222,3 +223,20 @@ def test_cli_first_seed_parses_and_refuses_a_negative_seed(monkeypatch, capsys):
     assert "--seeds: seeds must be an int >= 1" in capsys.readouterr().err
     with pytest.raises(ValueError, match="seeds must be an int >= 1"):
         sim.ReproduceConfig(seeds=0)
+
+
+def test_a_fetch_is_a_q_learning_transition_and_round_trips_through_json():
+    """``Fetch.transition`` is the Q-learning step of the measured delay (eq. 5's R_prep
+    less the delay, as ``task.task_reward``); ``to_json`` / ``from_json`` invert each
+    other; a fetch under way has no transition."""
+    model = task.TaskModel.from_order("(0,1)->(2,3)", actions=(0, 1, 2, 3))
+    f = sim.Fetch(state=(0, 0, 0, 0, 0, 0, 0, 0), action=1, start=2.5, delay=1.5,
+                  after=(1, 0, 0, 0, 0, 1, 0, 0))  # fmt: skip
+    t = f.transition(model)
+    assert (t.p, t.a_r, t.p_next, t.delay_s) == (f.state, 1, f.after, 1.5)
+    assert t.reward == task.task_reward(model, f.state, 1, 1.5)
+    assert t.r_prep == task.prep_reward(model, f.state, 1)
+    assert t.reward < task.task_reward(model, f.state, 1, 0.0)  # the delay costs
+    assert sim.Fetch.from_json(json.loads(json.dumps(f.to_json()))) == f
+    with pytest.raises(ValueError, match="under way"):
+        sim.Fetch(state=f.state, action=1, start=0.0).transition(model)

@@ -287,7 +287,9 @@ def test_closed_loop_no_contact_no_compile_and_deterministic(trained):
     # the default clear_m: an object is there for the person only once the gripper has
     # withdrawn from it, after it let go
     assert ep.deliveries
-    assert all(d.get("delivered_s", np.inf) > d["released_s"] for d in ep.deliveries)
+    assert all(
+        (np.inf if d.delivered_s is None else d.delivered_s) > d.released_s for d in ep.deliveries
+    )
 
 
 def test_closed_loop_without_prediction_uses_the_current_pose(trained):
@@ -331,7 +333,7 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     # (or at once, where holding the release broke the bound: the dwell was cut)
     step_s = sim.LoopConfig().step_s
     starts = np.array([p.start for p in planned])
-    released = [d["released_s"] for d in ep.deliveries]
+    released = [d.released_s for d in ep.deliveries]
     assert released
     cuts = [s.t + 0.5 for s in ep.steps if s.dwell and not s.dwell.ok]
     for r in released:
@@ -351,7 +353,7 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
     assert ep.metrics.rechecks_failed == sum(not s.recheck.ok for s in rechecked)
     assert ep.metrics.dwells_cut == len(cuts)
     # the person takes an object only once the gripper has let go and moved clear_m away
-    taken = [d for d in ep.deliveries if d["grasped_s"] is not None]
+    taken = [d for d in ep.deliveries if d.grasped_s is not None]
     assert taken, ep.deliveries
     robot = trained["ws"].robot
 
@@ -360,8 +362,8 @@ def test_closed_loop_without_prediction_uses_the_current_pose(trained):
         return np.asarray(robot.flange(jnp.asarray(q, jnp.float32)))[:3, 3]
 
     for d in taken:
-        assert d["released_s"] < d["delivered_s"] < d["grasped_s"]
-        moved = np.linalg.norm(flange(d["delivered_s"]) - flange(d["released_s"]))
+        assert d.released_s < d.delivered_s < d.grasped_s
+        moved = np.linalg.norm(flange(d.delivered_s) - flange(d.released_s))
         assert 0.14 <= moved <= 0.2, moved
 
 
@@ -398,8 +400,8 @@ def test_the_last_delivery_counts_once_the_arm_rests_at_home():
         ws, pred, sc.task_order, subject=synthetic.draw_subject(ws.task, seed=10_002),
         choose=lambda p, options: next(a for a in order if a in options), config=cfg, seed=2,
     )  # fmt: skip
-    assert [f["action"] for f in ep.fetches] == order
-    assert all("delivered_s" in d and d["grasped_s"] is not None for d in ep.deliveries)
+    assert [f.action for f in ep.fetches] == order
+    assert all(d.delivered_s is not None and d.grasped_s is not None for d in ep.deliveries)
     assert ep.metrics.finished and ep.metrics.completion_s < 60.0
 
 
