@@ -32,6 +32,7 @@ from ..predict import IntentionPredictor, PredictorConfig
 from ._loop import LoopConfig, run_episode
 from ._metrics import EpisodeMetrics, PairedRatio
 from ._scenarios import Scenario
+from ._timing import nominal_duration
 from ._workspace import build_scene, workspace
 
 __all__ = [
@@ -179,14 +180,46 @@ def next_start_proba(db, ids):
     return fn
 
 
+def task_durations(ws, db, loop: LoopConfig) -> tuple[dict, dict]:
+    """The task simulator's mean durations, s, from the scene and the demonstrations:
+    ``({object id: the person's Take}, {object id: the robot's Fetch})``.
+
+    A Take lasts as its segments do in ``db`` (its labels at the task's frame rate: the
+    lead-in, reach, grasp, carry to the bin and return); a Fetch as the loop times it
+    with no one in the way: the move to the pick (the mean over its starts, home and the
+    other objects' places), the grasp, the move to the place and the release
+    (``_timing.nominal_duration``, ``loop.min_move_s``, ``loop.grasp_s``). An action no
+    demonstration shows takes the mean of the others."""
+    ids = list(ws.task.ids)
+    fps = float(ws.task.fps)
+    takes: dict[int, list[float]] = {a: [] for a in ids}
+    for d in db:
+        for lab, a, b in tasks.segments(d.labels):
+            takes[ids[lab]].append((b - a) / fps)
+    seen = [v for v in takes.values() if v]
+    if not seen:
+        raise ValueError("the demonstrations hold no action segment to time the person's takes.")
+    pooled = float(np.mean(np.concatenate(seen)))
+    human = {a: float(np.mean(v)) if v else pooled for a, v in takes.items()}
+    robot = {}
+    for i, a in enumerate(ids):
+        starts = [ws.q_home] + [ws.q_place[j] for j in range(len(ids)) if j != i]
+        to_pick = np.mean([nominal_duration(ws, q, ws.q_pick[i], loop.min_move_s) for q in starts])
+        to_place = nominal_duration(ws, ws.q_pick[i], ws.q_place[i], loop.min_move_s)
+        robot[a] = float(to_pick + to_place + 2 * loop.grasp_s)
+    return human, robot
+
+
 def train_policy(sc: Scenario, db, config: ReproduceConfig):
-    """(QTable, TaskModel, next_proba) learned by Q-learning on the task simulator."""
+    """(QTable, TaskModel, next_proba) learned by Q-learning on the task simulator, with
+    the durations of the row's scene and demonstrations (``task_durations``)."""
     ids = synthetic.ARRANGEMENTS[sc.arrangement]
     model = tasks.TaskModel.from_order(
         str(sc.task_order), actions=ids, human_actions=ids, robot_actions=ids
     )
     next_proba = next_start_proba(db, ids)
-    sim = tasks.TaskSimulator(model, human_duration_s=3.0, robot_duration_s=6.0)
+    human_s, robot_s = task_durations(workspace(sc.task, sc.robot), db, config.loop)
+    sim = tasks.TaskSimulator(model, human_duration_s=human_s, robot_duration_s=robot_s)
     table = tasks.q_learning(
         model, sim, tasks.QLearningConfig(episodes=config.q_episodes, seed=config.train_seed),
         next_proba=next_proba,

@@ -222,3 +222,33 @@ def test_cli_first_seed_parses_and_refuses_a_negative_seed(monkeypatch, capsys):
     assert "--seeds: seeds must be an int >= 1" in capsys.readouterr().err
     with pytest.raises(ValueError, match="seeds must be an int >= 1"):
         sim.ReproduceConfig(seeds=0)
+
+
+def test_task_durations_come_from_the_demonstrations_and_the_scene():
+    """The task simulator's Take lasts as the demonstrations' segments do; its Fetch as the
+    loop times it with no one in the way (two moves at their nominal duration, two
+    dwells)."""
+    from iamp_jax.human import synthetic
+    from iamp_jax.sim._timing import nominal_duration
+
+    sc = sim.scenario("1x4")
+    ws = sim.workspace(sc.task, sc.robot)
+    db = synthetic.table_task(sc.task, seed=3, n_subjects=1, demos_per_subject=1)
+    loop = sim.LoopConfig(grasp_s=0.4)
+    human, robot = _reproduce.task_durations(ws, db, loop)
+    ids = list(ws.task.ids)
+    assert set(human) == set(robot) == set(ids)
+    fps = ws.task.fps
+    for lab, a, b in task.segments(db[0].labels):
+        assert human[ids[lab]] == pytest.approx((b - a) / fps)
+    for i, a in enumerate(ids):
+        place = nominal_duration(ws, ws.q_pick[i], ws.q_place[i], loop.min_move_s)
+        starts = [ws.q_home] + [q for j, q in enumerate(ws.q_place) if j != i]
+        to_pick = np.mean([nominal_duration(ws, q, ws.q_pick[i], loop.min_move_s) for q in starts])
+        assert robot[a] == pytest.approx(to_pick + place + 2 * loop.grasp_s)
+        assert to_pick >= loop.min_move_s
+    assert all(3.0 < robot[a] < 6.0 and 3.0 < human[a] < 9.0 for a in ids)
+    # an action no demonstration shows takes the mean of the others
+    one = [dataclasses.replace(db[0], labels=np.zeros_like(db[0].labels))]
+    human1, _ = _reproduce.task_durations(ws, one, loop)
+    assert human1[ids[1]] == human1[ids[0]] == pytest.approx(len(db[0].labels) / fps)
