@@ -96,7 +96,10 @@ __all__ = [
     "bin_position",
     "body_poses",
     "observe",
+    "BEHAVIOURS",
+    "blend_from",
     "idle_motion",
+    "wave_path",
     "sway",
 ]
 
@@ -126,6 +129,11 @@ _NARROW = dict(
 
 _RAMP_S = 0.2
 """Cosine ramp of a hesitation's slowdown window, s."""
+
+
+BEHAVIOURS = ("normal", "blocking", "waving")
+"""What a person does besides plain takes: Table II's blocking and waving persons
+(``TableTaskConfig.behaviour``; the closed loop's ``SimulatedPerson``)."""
 
 
 @dataclass(frozen=True)
@@ -204,6 +212,16 @@ class TableTaskConfig:
     hesitation_depth: tuple[float, float] = (0.5, 1.0)
     """How far the progress rate dips during a hesitation (1: a full stop)."""
     preference_strength: float = 2.0
+    behaviour: str = "normal"
+    """What every second demonstration shows besides plain takes (Table II's
+    persons, ``BEHAVIOURS``): "normal" (nothing else), "waving" (each take's lead-in is a
+    wave of both hands over the table, ``wave_path``, for ``wave_s``) or "blocking"
+    (each take reaches at once, through a point ``block_height`` above another object's
+    target, where the robot would deliver)."""
+    wave_s: tuple[float, float] = (1.0, 3.0)
+    """How long a waving demonstration waves before each take, s."""
+    block_height: float = 0.2
+    """Height of a blocking reach's mid-course point above the target it crosses, m."""
     noise: bool = True
     jitter_body: tuple[float, float] = (0.002, 0.005)
     jitter_hand: tuple[float, float] = (0.006, 0.011)
@@ -239,6 +257,17 @@ class TableTaskConfig:
                     "bins must be None or ((dx, y, z) left, (dx, y, z) right) with the left "
                     f"bin at the smaller y, got {self.bins}."
                 )
+        if self.behaviour not in BEHAVIOURS:
+            raise ValueError(
+                f"behaviour must be one of {BEHAVIOURS} (what the demonstrations show), got "
+                f"{self.behaviour!r}."
+            )
+        if len(self.wave_s) != 2 or not 0 < self.wave_s[0] <= self.wave_s[1]:
+            raise ValueError(
+                f"wave_s must be a (lo, hi) range with 0 < lo <= hi, got {self.wave_s}."
+            )
+        if not (np.isfinite(self.block_height) and self.block_height >= 0):
+            raise ValueError(f"block_height must be a height >= 0 in m, got {self.block_height}.")
         if not (0.3 <= self.peak_time[0] and self.peak_time[1] <= 0.7):
             raise ValueError(f"peak_time must lie within [0.3, 0.7], got {self.peak_time}.")
         if not 0 <= self.left_handed <= 1:
@@ -362,6 +391,28 @@ def sway(k, phases, amp=0.004, fps=15.0):
         raise ValueError(f"phases must be 3 finite angles (one per axis), got {phases!r}.")
     t = np.atleast_1d(np.asarray(k, np.float64)) / fps
     return amp * np.sin(2 * np.pi * 0.3 * t[:, None] + phases[None])
+
+
+def wave_path(rest, t, phase: float = 0.0):
+    """(len(t), 3) a waving hand at times ``t`` (s): a 0.5 Hz lateral sweep of +-15 cm,
+    17.5 +- 7.5 cm in front of its ``rest`` position (3,) and 8 cm above it (Table II's
+    waving person; both hands wave half a period apart, ``phase`` 0 and pi)."""
+    r = np.asarray(rest, np.float64)
+    t = np.atleast_1d(np.asarray(t, np.float64))
+    return np.stack([
+        r[0] - 0.175 - 0.075 * np.sin(2 * np.pi * 0.25 * t),
+        r[1] + 0.15 * np.sin(2 * np.pi * 0.5 * t + phase),
+        np.full(t.shape, r[2] + 0.08),
+    ], axis=1)  # fmt: skip
+
+
+def blend_from(seq, start, fps: float, s: float = 0.6) -> np.ndarray:
+    """(n, 3) ``seq`` started from ``start`` (3,): the gap to ``seq[0]`` fades out over
+    ``s`` seconds with a cosine, instead of a jump in the first frame."""
+    seq = np.asarray(seq, np.float64)
+    gap = np.asarray(start, np.float64) - seq[0]
+    w = np.clip((np.arange(len(seq)) + 1) / (s * fps), 0, 1)
+    return seq + (0.5 * (1 + np.cos(np.pi * w)))[:, None] * gap
 
 
 def idle_motion(p, n, rng, amp=0.004):
@@ -569,17 +620,35 @@ def bin_position(config: TableTaskConfig, target) -> np.ndarray | None:
 
 
 def _demonstration(
-    rng, subj, config: TableTaskConfig, objects, order
+    rng, subj, config: TableTaskConfig, objects, order, behaviour: str = "normal"
 ) -> tuple[np.ndarray, np.ndarray]:
     rest = rest_positions(subj, config)
     frames = {"right": [], "left": []}
     labels = []
     ids = list(config.ids)
+    fps = config.fps
     for obj_id in order:
         a = ids.index(obj_id)
         target = objects[a] + np.array([0.0, 0.0, 0.03])
-        side, hand_seq, other_seq, _ = action_motion(rng, subj, config, rest, target)
+        lead_in, via = True, None
+        if behaviour == "waving":  # the take's lead-in: a wave from where the hands are
+            t = np.arange(max(2, int(round(rng.uniform(*config.wave_s) * fps)))) / fps
+            for s, phase in (("right", 0.0), ("left", np.pi)):
+                start = frames[s][-1][-1] if frames[s] else rest[s]
+                frames[s].append(blend_from(wave_path(rest[s], t, phase), start, fps, 0.5))
+            labels.append(np.full(len(t), a))
+        elif behaviour == "blocking":  # at once, over another object's target
+            others = [j for j in range(len(ids)) if j != a] or [a]
+            cross = objects[others[int(rng.integers(len(others)))]]
+            lead_in, via = False, cross + np.array([0.0, 0.0, config.block_height])
+        side, hand_seq, other_seq, _ = action_motion(
+            rng, subj, config, rest, target, lead_in=lead_in, reach_via=via
+        )
         other = "left" if side == "right" else "right"
+        if behaviour != "normal":  # continue from where the last motion left the hands
+            for s, seq in ((side, hand_seq), (other, other_seq)):
+                if frames[s]:
+                    seq[:] = blend_from(seq, frames[s][-1][-1], fps)
         frames[side].append(hand_seq)
         frames[other].append(other_seq)
         labels.append(np.full(len(hand_seq), a))
@@ -699,7 +768,8 @@ def table_task(config: TableTaskConfig | None = None, seed: int = 0, **overrides
         subjects[subj["name"]] = _subject_meta(subj)
         for _ in range(config.demos_per_subject):
             seq = order.sample(srng, subj["priority"], config.preference_strength)
-            truth, labels = _demonstration(srng, subj, config, objects, seq)
+            shows = config.behaviour if len(demos) % 2 else "normal"
+            truth, labels = _demonstration(srng, subj, config, objects, seq, shows)
             if config.noise:
                 obs, valid, inferred, _ = observe(srng, truth, subj, config)
             else:

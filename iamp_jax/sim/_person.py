@@ -41,7 +41,7 @@ from ..task import TaskOrder
 
 __all__ = ["SimulatedPerson", "KinectSensor", "BEHAVIOURS"]
 
-BEHAVIOURS = ("normal", "blocking", "waving")
+BEHAVIOURS = synthetic.BEHAVIOURS
 
 
 class SimulatedPerson:
@@ -206,15 +206,7 @@ class SimulatedPerson:
             w = np.clip((self._wave_k + np.arange(n) + 1) / (0.5 * self.fps), 0, 1)[:, None]
             out = {}
             for side, phase in (("right", 0.0), ("left", np.pi)):
-                r = self.rest[side]
-                path = np.stack(
-                    [
-                        r[0] - 0.175 - 0.075 * np.sin(2 * np.pi * 0.25 * t),
-                        r[1] + 0.15 * np.sin(2 * np.pi * 0.5 * t + phase),
-                        np.full(n, r[2] + 0.08),
-                    ],
-                    axis=1,
-                )
+                path = synthetic.wave_path(self.rest[side], t, phase)
                 start = self._wave_start[side]
                 out[side] = (start + w * (path - start)).tolist()
             self._wave_k += n
@@ -251,12 +243,9 @@ class SimulatedPerson:
         """(n, 3) ``seq`` started where the hand is: the gap between the hand's last
         position and ``seq[0]`` (a waving hand, or the idle sway's phase) fades out over
         0.6 s with a cosine, instead of a jump in the first frame."""
-        seq = np.asarray(seq, np.float64)
         if not self._hands[side]:
-            return seq
-        gap = np.asarray(self._hands[side][-1]) - seq[0]
-        w = np.clip((np.arange(len(seq)) + 1) / (0.6 * self.fps), 0, 1)
-        return seq + (0.5 * (1 + np.cos(np.pi * w)))[:, None] * gap
+            return np.asarray(seq, np.float64)
+        return synthetic.blend_from(seq, self._hands[side][-1], self.fps)
 
     def _take(self, obj, lead_in=True, via=None):
         a = self.ids.index(obj)

@@ -148,11 +148,12 @@ class ReproduceConfig:
 
 
 def train_predictor(sc: Scenario, config: ReproduceConfig):
-    """(predictor, database) trained on the row's arrangement and order."""
+    """(predictor, database) trained on the row's arrangement and order, with the row's
+    person (Table II's waving or blocking) in every second demonstration."""
     task = sc.task
     db = synthetic.table_task(
         task, seed=config.train_seed, n_subjects=config.train_subjects,
-        demos_per_subject=config.train_demos,
+        demos_per_subject=config.train_demos, behaviour=sc.behaviour,
     )  # fmt: skip
     return IntentionPredictor().fit(db, config.predictor), db
 

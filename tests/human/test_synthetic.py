@@ -348,3 +348,45 @@ def test_a_take_keeps_the_reach_speed_on_its_way_to_the_bin():
     v = np.linalg.norm(np.diff(hand, axis=0), axis=1) * cfg.fps
     peaks = [v[reach:grasp].max(), v[carry:drop].max(), v[drop:].max()]
     assert max(peaks) < 1.6 * peaks[0], peaks
+
+
+def test_table_iis_persons_are_in_every_second_demonstration():
+    """``behaviour``: the normal demonstrations are unchanged; every second one waves over
+    the table before each take (both hands, half a period apart, from where they were)
+    or reaches at once through a point above another target; bad values are refused."""
+    kw = dict(seed=4, n_subjects=2, demos_per_subject=2, noise=False)
+    normal = synthetic.table_task(**kw)
+    waving = synthetic.table_task(behaviour="waving", wave_s=(2.0, 2.0), **kw)
+    blocking = synthetic.table_task(behaviour="blocking", **kw)
+    for i in (0, 2):  # the first of each subject's two: plain takes, as without behaviour
+        for db in (waving, blocking):
+            np.testing.assert_array_equal(db[i].truth, normal[i].truth)
+            np.testing.assert_array_equal(db[i].labels, normal[i].labels)
+    hands = [SK.joints.index(n) for n in ("hand_right", "hand_left")]
+    fps = synthetic.TableTaskConfig().fps
+    for i in (1, 3):
+        w, b, n = waving[i], blocking[i], normal[i]
+        takes = len(segments(n.labels))
+        assert len(w.labels) > len(n.labels) + takes * fps  # 2 s of waving per take
+        # the first take's lead-in waves: both hands sweep sideways, in antiphase
+        first = segments(w.labels)[0]
+        k = np.arange(first[1] + int(0.5 * fps), first[1] + int(2 * fps))
+        y = w.truth[k][:, hands, 1]
+        assert np.ptp(y[:, 0]) > 0.2 and np.ptp(y[:, 1]) > 0.2
+        assert np.corrcoef(y[:, 0], y[:, 1])[0, 1] < -0.8
+        # no jumps where a wave hands over to its take: no faster than the plain takes
+        step = lambda d: np.linalg.norm(np.diff(d.truth[:, hands], axis=0), axis=-1).max()  # noqa: E731
+        assert step(w) <= 1.1 * max(step(d) for d in normal), (step(w), step(n))
+        # blocking reaches start at once (no idle lead-in): shorter than the normal takes
+        assert len(b.labels) < len(n.labels)
+    with pytest.raises(ValueError, match="behaviour must be one of"):
+        synthetic.TableTaskConfig(behaviour="dancing")
+    with pytest.raises(ValueError, match="wave_s must be"):
+        synthetic.TableTaskConfig(wave_s=(2.0, 1.0))
+    assert synthetic.BEHAVIOURS == sim_behaviours()
+
+
+def sim_behaviours():
+    from iamp_jax.sim import BEHAVIOURS
+
+    return BEHAVIOURS
