@@ -399,6 +399,10 @@ def wave_path(rest, t, phase: float = 0.0):
     waving person; both hands wave half a period apart, ``phase`` 0 and pi)."""
     r = np.asarray(rest, np.float64)
     t = np.atleast_1d(np.asarray(t, np.float64))
+    if r.shape != (3,) or not np.all(np.isfinite(r)):
+        raise ValueError(f"rest must be a finite (3,) hand position in m, got {rest!r}.")
+    if t.ndim != 1 or not np.all(np.isfinite(t)):
+        raise ValueError("t must be a 1-D sequence of finite times in s.")
     return np.stack([
         r[0] - 0.175 - 0.075 * np.sin(2 * np.pi * 0.25 * t),
         r[1] + 0.15 * np.sin(2 * np.pi * 0.5 * t + phase),
@@ -410,7 +414,14 @@ def blend_from(seq, start, fps: float, s: float = 0.6) -> np.ndarray:
     """(n, 3) ``seq`` started from ``start`` (3,): the gap to ``seq[0]`` fades out over
     ``s`` seconds with a cosine, instead of a jump in the first frame."""
     seq = np.asarray(seq, np.float64)
-    gap = np.asarray(start, np.float64) - seq[0]
+    start = np.asarray(start, np.float64)
+    if seq.ndim != 2 or seq.shape[1] != 3 or len(seq) == 0 or start.shape != (3,):
+        raise ValueError(
+            f"seq must be (n >= 1, 3) positions and start (3,), got {seq.shape} and {start.shape}."
+        )
+    if not (np.isfinite(fps) and fps > 0 and np.isfinite(s) and s > 0):
+        raise ValueError(f"fps and s must be positive, got {fps} and {s}.")
+    gap = start - seq[0]
     w = np.clip((np.arange(len(seq)) + 1) / (s * fps), 0, 1)
     return seq + (0.5 * (1 + np.cos(np.pi * w)))[:, None] * gap
 

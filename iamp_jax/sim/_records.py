@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import task
+
 __all__ = [
     "Check", "Delivery", "Failure", "Fetch", "HandPlot", "HandRecord", "HandScore", "PlanOutcome",
     "StepRecord",
@@ -199,8 +201,6 @@ class Fetch:
     def transition(self, model, next_proba=None):
         """This fetch as the Q-learning step ``task.Transition`` (p, a_r, R, p'): R is
         ``task.task_reward`` of the measured delay (eq. 5's R_prep less the delay)."""
-        from .. import task
-
         if self.after is None:
             raise ValueError("the fetch is still under way: it has no next progress state.")
         r_prep = task.prep_reward(model, self.state, self.action, next_proba)

@@ -390,3 +390,16 @@ def sim_behaviours():
     from iamp_jax.sim import BEHAVIOURS
 
     return BEHAVIOURS
+
+
+def test_wave_and_blend_refuse_bad_input():
+    with pytest.raises(ValueError, match="rest must be a finite"):
+        synthetic.wave_path([0.5, np.nan, 0.1], [0.0, 0.1])
+    with pytest.raises(ValueError, match="t must be"):
+        synthetic.wave_path([0.5, 0.0, 0.1], [0.0, np.inf])
+    with pytest.raises(ValueError, match="seq must be"):
+        synthetic.blend_from(np.zeros((4, 2)), np.zeros(3), 15.0)
+    with pytest.raises(ValueError, match="fps and s must be positive"):
+        synthetic.blend_from(np.zeros((4, 3)), np.zeros(3), 0.0)
+    out = synthetic.blend_from(np.zeros((30, 3)), np.ones(3), 15.0)
+    assert out[0] == pytest.approx(np.ones(3), abs=0.05) and np.all(out[-1] == 0)

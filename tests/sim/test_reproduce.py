@@ -270,3 +270,10 @@ def test_task_durations_come_from_the_demonstrations_and_the_scene():
     one = [dataclasses.replace(db[0], labels=np.zeros_like(db[0].labels))]
     human1, _ = _reproduce.task_durations(ws, one, loop)
     assert human1[ids[1]] == human1[ids[0]] == pytest.approx(len(db[0].labels) / fps)
+
+
+def test_task_durations_need_a_demonstration():
+    sc = sim.scenario("1x4")
+    ws = sim.workspace(sc.task, sc.robot)
+    with pytest.raises(ValueError, match="no action segment"):
+        _reproduce.task_durations(ws, [], sim.LoopConfig())
