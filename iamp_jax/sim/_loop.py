@@ -139,10 +139,13 @@ class LoopConfig:
     bound): the bound the Tables I/II figures were measured with; the tighter grid bound
     let the arms come closer and touch the person (docs/closed-loop.md, "The grid bound
     in the loop")."""
-    weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=5e-2, static=1e4))
+    weights: CostWeights = field(default_factory=lambda: CostWeights(acceleration=4.0, static=1e4))
     """Cost weights of every plan (traced: changing them does not recompile). The
-    acceleration weight is 50x the planner's default: eq. 12 is the loop's figure of
-    merit."""
+    acceleration weight is 4000x the planner's default: eq. 12 is the loop's figure of
+    merit, and the executed spline interpolates every waypoint, so a waypoint the cost
+    leaves out of line becomes an acceleration peak (at 0.05, the weight of the tables
+    before 2026-12-25, both arms that avoid the person were 2-5x as rough as at 4;
+    docs/closed-loop.md, "The acceleration weight and the slower plan")."""
     window_s: float = 0.75
     """Longest time the dynamic window covers from the plan's start, s. The window also
     ends where the prediction does (its horizon, n_f frames after the last sensed frame
@@ -216,6 +219,14 @@ class LoopConfig:
     to take, at rest), who will not pass."""
     slow_down: float = 1.5
     """Duration factor of the slower alternative to a detour (1: none)."""
+    slower: float = 2.0
+    """Where the move's plan fails (or fails as executed), plan the rest of the move to
+    arrive ``slower`` times the nominal duration from the move's start state before
+    braking (where that is later than the arrival planned), and commit that plan if it is
+    ok and passes as executed (a move blocked step after step is slowed once to that
+    pace, not compounded): the arm slows down ahead of a person it sees coming instead of braking
+    when they arrive (a plan, not a rule that overrides one: the paper's robot waits only
+    where no plan is feasible). The extra time counts as delay. 0: off."""
     min_move_s: float = 1.0
     """Shortest move, s."""
     max_time_s: float = 120.0
@@ -242,6 +253,8 @@ class LoopConfig:
                 f"detour_ratio must be 0 (off) or > 1, got {self.detour_ratio}: a plan detours "
                 "when its acceleration integral is that many times the straight line's."
             )
+        if self.slower != 0 and self.slower <= 1:
+            raise ValueError(f"slower must be 0 (off) or > 1, got {self.slower}.")
         if self.slow_down < 1:
             raise ValueError(
                 f"slow_down must be >= 1 (1: no slower alternative), got {self.slow_down}."

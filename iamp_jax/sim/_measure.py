@@ -66,7 +66,7 @@ class _Tally:
     escapes: int = 0
     """Unsafe brakes replaced by a less risky motion."""
     slowed: int = 0
-    """Moves the detour rule slowed down."""
+    """Moves slowed down (``LoopConfig.slower``, the detour rule)."""
     yields: int = 0
     """Steps the detour rule braked to let the person pass."""
     dwells_cut: int = 0

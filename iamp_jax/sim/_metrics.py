@@ -95,7 +95,8 @@ class EpisodeMetrics:
     escapes: int
     """Of those, steps that ran the least risky plan instead of braking."""
     slowed: int
-    """Detours replaced by the slower move (``LoopConfig.detour_ratio``)."""
+    """Moves slowed down: failed plans replaced by the slower plan (``LoopConfig.slower``)
+    and detours by the slower move (``LoopConfig.detour_ratio``)."""
     yields: int
     """Detours replaced by braking to let the person pass."""
     rechecks_failed: int

@@ -306,6 +306,18 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
         )  # fmt: skip
         phase.end = end
         p_ms += 1e3 * (time.perf_counter() - t0)
+    slow_end = t_s + cfg.slower * nominal_duration(ctx.ws, q1, phase.goal, floor)
+    if cfg.slower > 1 and yielded is None and slow_end > end + 1e-6:
+        t0 = time.perf_counter()
+        check = functools.partial(_executes, track)
+        plan = (times, prob, res, warm)
+        slow = _slower_plan(slow_end, solve, check, move, plan, end, pcfg)
+        p_ms += 1e3 * (time.perf_counter() - t0)
+        if slow is not None:
+            (times, prob, res, warm), slow_end = slow
+            _delay(state, slow_end - end)
+            tally.slowed += 1
+            end = phase.end = slow_end
     tally.plan_ms.append(p_ms)
     tally.plan_steps += 1
     # ``hold_if_infeasible`` in the loop's terms: the plan if ok, else braking
@@ -504,6 +516,41 @@ def _detour_rule(cfg, solve, move, plan, end, at_rest, tally, waiting=False):
         if bool(b.safe) and accel_integral(b.trajectory, times - t_s, qd1) < J:
             yielded = np.asarray(b.trajectory, np.float64)
     return plan, end, detour, yielded
+
+
+def _slower_plan(slow_end, solve, check, move, plan, end, pcfg):
+    """``LoopConfig.slower``: where the move's plan fails, or fails as executed, the rest
+    of the move planned to arrive at ``slow_end`` instead of ``end`` (warm-started from
+    the failed plan's warm start, slowed down alike). The loop passes ``slower`` times
+    the nominal duration from the move's start state, so a move blocked step after step
+    is slowed once to that pace, not compounded.
+
+    Args:
+      slow_end: the slower plan's arrival time, s (> end).
+      solve: ``solve(move, end, warm_path) -> (times, prob, res, warm, ...)``.
+      check: ``check(times, path, prob, pcfg) -> Verification`` of a path as executed.
+      move: the move (``MoveQuery``).
+      plan: the plan's (times, prob, res, warm).
+      end: its arrival time, s.
+      pcfg: the ``PlannerConfig``.
+
+    Returns:
+      ((times, prob, res, warm), arrival time) of the slower plan where it is ok and
+      passes as executed; None where the plan ran already or the slower one fails too.
+    """
+    times, prob, res, warm = plan
+    first = np.asarray(res.trajectory, np.float64)
+    first[0] = move.q
+    if bool(res.ok) and bool(check(times, first, prob, pcfg).feasible):
+        return None
+    k = (slow_end - move.start) / (end - move.start)
+    warm_path = None if warm is None else retimed(times, np.asarray(warm, np.float64), k)
+    a_times, a_prob, a_res, a_warm, *_ = solve(move, slow_end, warm_path)
+    path = np.asarray(a_res.trajectory, np.float64)
+    path[0] = move.q
+    if bool(a_res.ok) and bool(check(a_times, path, a_prob, pcfg).feasible):
+        return (a_times, a_prob, a_res, a_warm), slow_end
+    return None
 
 
 def _executable(chk) -> bool:

@@ -625,3 +625,50 @@ def test_the_held_pose_takes_the_predictions_sensing_variance():
     # without a sensor model: the documented isotropic fallback
     bare = sensed_pose(dataclasses.replace(pred, sensing_var=None), ja, jb, u, radii, 5, 0.03)
     np.testing.assert_allclose(bare.covs[0, 0], 0.03**2, rtol=1e-5)
+
+
+def test_a_failed_plan_is_tried_slower_before_braking():
+    """``LoopConfig.slower``: where the plan fails, or fails as executed, the rest of the
+    move is planned to arrive later from the same start, warm-started from the slowed
+    warm start, and kept only where it is ok and passes as executed."""
+    from types import SimpleNamespace
+
+    from iamp_jax.sim._stages import _slower_plan
+    from iamp_jax.sim._timing import retimed
+
+    T, dof = 6, 7
+    times = np.linspace(1.0, 3.0, T)
+    warm = np.linspace(0.0, 1.0, T)[:, None] * np.ones(dof)
+    move = sim.MoveQuery(1.0, warm[0], np.zeros(dof), warm[-1], None, 0, 0)
+    calls = []
+
+    def solve(move, end, warm_path):
+        calls.append((end, warm_path))
+        t = move.start + (end - move.start) * np.linspace(0.0, 1.0, T)
+        ok = end > 4.0  # only a slower move gets past the person
+        return t, "slow", SimpleNamespace(ok=ok, trajectory=warm.copy()), warm_path(t)
+
+    def check(passing):
+        return lambda t, q, prob, pcfg: SimpleNamespace(feasible=prob in passing)
+
+    ok = SimpleNamespace(ok=True, trajectory=warm)
+    bad = SimpleNamespace(ok=False, trajectory=warm)
+    both = check({"p", "slow"})
+    # an ok plan that passes as executed runs: nothing is planned again
+    assert _slower_plan(5.0, solve, both, move, (times, "p", ok, warm), 3.0, None) is None
+    assert not calls
+    # an infeasible plan, or an ok one that fails as executed: the slower one is kept
+    for res, chk in ((bad, both), (ok, check({"slow"}))):
+        calls.clear()
+        (_, prob2, res2, _), end2 = _slower_plan(
+            5.0, solve, chk, move, (times, "p", res, warm), 3.0, None
+        )
+        assert end2 == pytest.approx(5.0) and calls[0][0] == pytest.approx(5.0)
+        assert prob2 == "slow" and bool(res2.ok)
+        # the warm start is the old path at the slowed clock
+        np.testing.assert_allclose(calls[0][1](np.array([1.0, 5.0])), warm[[0, -1]], atol=1e-9)
+        same = retimed(times, warm, 1.0)  # the old path at its own clock
+        np.testing.assert_allclose(calls[0][1](np.array([3.0])), same(np.array([2.0])), atol=1e-9)
+    # a slower plan that fails too, or fails as executed, is not kept: the arm brakes
+    assert _slower_plan(4.0, solve, both, move, (times, "p", bad, warm), 3.0, None) is None
+    assert _slower_plan(5.0, solve, check({"p"}), move, (times, "p", bad, warm), 3.0, None) is None
