@@ -306,8 +306,10 @@ def _plan_move(ctx: LoopContext, state: LoopState, phase: Move, move: MoveQuery)
         )  # fmt: skip
         phase.end = end
         p_ms += 1e3 * (time.perf_counter() - t0)
-    slow_end = t_s + cfg.slower * nominal_duration(ctx.ws, q1, phase.goal, floor)
-    if cfg.slower > 1 and yielded is None and slow_end > end + 1e-6:
+    slow_end = end
+    if cfg.slower > 1 and yielded is None:
+        slow_end = t_s + cfg.slower * nominal_duration(ctx.ws, q1, phase.goal, floor)
+    if slow_end > end + 1e-6:
         t0 = time.perf_counter()
         check = functools.partial(_executes, track)
         plan = (times, prob, res, warm)
